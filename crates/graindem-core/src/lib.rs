@@ -1,2 +1,22 @@
 //! graindem-core: the DEM engine of graindem.
+//!
+//! Multi-sphere rigid grains, Hertz–Mindlin contact with rolling resistance, analytic and
+//! triangle-mesh walls with prescribed motion, Verlet neighbour lists, deterministic threading.
+pub mod breakage;
+pub mod contact;
+pub mod error;
+pub mod geometry;
+pub mod integrate;
+pub mod io;
+pub mod material;
+pub mod math;
+pub mod neighbor;
+pub mod shape;
+pub mod simulation;
+pub mod state;
+
+pub use error::SimError;
+pub use material::{Interaction, Material, RollingModel};
+pub use simulation::Simulation;
+
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

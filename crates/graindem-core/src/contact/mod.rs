@@ -1,0 +1,107 @@
+//! Contact laws, composed of a normal, a tangential and a rolling sub-model (LIGGGHTS style).
+//!
+//! `hertz_mindlin` holds the normal and tangential parts, `rolling` the rolling-resistance
+//! models; both act on the per-contact [`ContactHistory`].
+pub mod hertz_mindlin;
+pub mod rolling;
+
+use serde::{Deserialize, Serialize};
+
+use crate::material::{Interaction, Material, RollingModel};
+use crate::math::Vec3;
+
+/// State a contact carries from step to step (and across neighbour-list rebuilds).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ContactHistory {
+    /// Accumulated tangential displacement, kept in the current tangent plane (m).
+    pub tangential: Vec3,
+    /// Elastic part of the EPSD rolling torque (N m), acting on the first body.
+    pub rolling: Vec3,
+    /// Work done by the normal (and shear) force on the contact during loading (J), Tavares input.
+    pub work: f64,
+    /// Overlap at the previous step, to tell loading from unloading.
+    pub overlap: f64,
+}
+
+/// Effective properties of one contact, from the two materials and bodies.
+#[derive(Clone, Copy, Debug)]
+pub struct PairParams {
+    pub e_star: f64,
+    pub g_star: f64,
+    pub r_star: f64,
+    pub m_star: f64,
+    /// Dashpot coefficient (≥ 0) giving the pair's restitution.
+    pub damping: f64,
+    pub friction: f64,
+    pub rolling_friction: f64,
+    pub rolling_model: RollingModel,
+    pub rolling_damping: f64,
+    /// Lever arms of the constant rolling torque on each body (EDEM: distance from centre to contact).
+    pub lever_i: f64,
+    pub lever_j: f64,
+    /// Inertia limiting the constant rolling torque so it cannot reverse rolling within one step.
+    pub rolling_inertia: f64,
+    /// Rolling inertia about the contact point (EPSD dashpot, Ai et al. 2011).
+    pub rolling_inertia_contact: f64,
+}
+
+/// 1/E* = Σ(1−ν²)/Y and 1/G* = Σ(2−ν)/G over the two materials.
+pub fn effective_moduli(a: &Material, b: &Material) -> (f64, f64) {
+    let inv_e = (1.0 - a.poisson * a.poisson) / a.young() + (1.0 - b.poisson * b.poisson) / b.young();
+    let inv_g = (2.0 - a.poisson) / a.shear_modulus + (2.0 - b.poisson) / b.shear_modulus;
+    (1.0 / inv_e, 1.0 / inv_g)
+}
+
+/// Pair parameters that do not depend on geometry, cached per material pair.
+#[derive(Clone, Copy, Debug)]
+pub struct MaterialPair {
+    pub e_star: f64,
+    pub g_star: f64,
+    pub damping: f64,
+    pub friction: f64,
+    pub rolling_friction: f64,
+    pub rolling_model: RollingModel,
+    pub rolling_damping: f64,
+}
+
+impl MaterialPair {
+    pub fn new(a: &Material, b: &Material, it: &Interaction) -> Self {
+        let (e_star, g_star) = effective_moduli(a, b);
+        MaterialPair {
+            e_star,
+            g_star,
+            damping: it.beta,
+            friction: it.friction,
+            rolling_friction: it.rolling_friction,
+            rolling_model: it.rolling_model,
+            rolling_damping: it.rolling_damping,
+        }
+    }
+}
+
+/// Output of a contact law: force on the first body and rolling torques on both.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ContactForce {
+    pub force: Vec3,
+    pub torque_i: Vec3,
+    pub torque_j: Vec3,
+    pub normal_force: f64,
+}
+
+/// Kinematics of a contact: unit normal from the second body to the first, overlap, relative
+/// velocity of the first body's contact point and relative angular velocity.
+#[derive(Clone, Copy, Debug)]
+pub struct ContactKinematics {
+    pub normal: Vec3,
+    pub overlap: f64,
+    pub rel_vel: Vec3,
+    pub rel_omega: Vec3,
+}
+
+/// Full contact force: Hertz–Mindlin normal and tangential parts plus rolling resistance.
+#[inline]
+pub fn contact_force(k: &ContactKinematics, p: &PairParams, h: &mut ContactHistory, dt: f64) -> ContactForce {
+    let hm = hertz_mindlin::normal_tangential(k, p, h, dt);
+    let (ti, tj) = rolling::rolling_torque(k, p, h, hm.normal_force, hm.normal_stiffness, dt);
+    ContactForce { force: hm.force, torque_i: ti, torque_j: tj, normal_force: hm.normal_force }
+}

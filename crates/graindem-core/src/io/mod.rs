@@ -1,0 +1,3 @@
+//! Output for ParaView (VTU frames and a PVD index) and portable checkpoints.
+pub mod checkpoint;
+pub mod vtk;

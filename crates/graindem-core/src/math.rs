@@ -1,0 +1,222 @@
+//! Small fixed-size vector and quaternion helpers on plain arrays.
+//!
+//! Plain `[f64; 3]` keeps the state arrays `Copy`, serialisable and free of a linear-algebra dependency.
+
+pub type Vec3 = [f64; 3];
+/// Unit quaternion (w, x, y, z) rotating body-frame vectors into the world frame.
+pub type Quat = [f64; 4];
+
+pub const ZERO: Vec3 = [0.0; 3];
+pub const QUAT_IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
+
+#[inline(always)]
+pub fn add(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+#[inline(always)]
+pub fn sub(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline(always)]
+pub fn scale(a: Vec3, s: f64) -> Vec3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+#[inline(always)]
+pub fn dot(a: Vec3, b: Vec3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline(always)]
+pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+#[inline(always)]
+pub fn norm2(a: Vec3) -> f64 {
+    dot(a, a)
+}
+#[inline(always)]
+pub fn norm(a: Vec3) -> f64 {
+    dot(a, a).sqrt()
+}
+#[inline(always)]
+pub fn axpy(y: &mut Vec3, a: f64, x: Vec3) {
+    y[0] += a * x[0];
+    y[1] += a * x[1];
+    y[2] += a * x[2];
+}
+/// `a` scaled to unit length, or zero when `a` is (numerically) zero.
+#[inline]
+pub fn normalized(a: Vec3) -> Vec3 {
+    let n = norm(a);
+    if n > 0.0 {
+        scale(a, 1.0 / n)
+    } else {
+        ZERO
+    }
+}
+#[inline]
+pub fn is_finite(a: Vec3) -> bool {
+    a[0].is_finite() && a[1].is_finite() && a[2].is_finite()
+}
+
+#[inline]
+pub fn quat_mul(a: Quat, b: Quat) -> Quat {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+#[inline]
+pub fn quat_conj(q: Quat) -> Quat {
+    [q[0], -q[1], -q[2], -q[3]]
+}
+#[inline]
+pub fn quat_normalize(q: Quat) -> Quat {
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
+}
+/// Rotation by `angle` (rad) about the unit vector `axis`.
+#[inline]
+pub fn quat_axis_angle(axis: Vec3, angle: f64) -> Quat {
+    let (s, c) = (0.5 * angle).sin_cos();
+    [c, axis[0] * s, axis[1] * s, axis[2] * s]
+}
+/// Rotation by the rotation vector `w` (axis times angle).
+#[inline]
+pub fn quat_from_rotvec(w: Vec3) -> Quat {
+    let a = norm(w);
+    if a < 1e-300 {
+        QUAT_IDENTITY
+    } else {
+        quat_axis_angle(scale(w, 1.0 / a), a)
+    }
+}
+/// v' = q v q*.
+#[inline]
+pub fn rotate(q: Quat, v: Vec3) -> Vec3 {
+    let u = [q[1], q[2], q[3]];
+    let t = scale(cross(u, v), 2.0);
+    add(add(v, scale(t, q[0])), cross(u, t))
+}
+/// v' = q* v q (world to body).
+#[inline]
+pub fn rotate_inv(q: Quat, v: Vec3) -> Vec3 {
+    rotate(quat_conj(q), v)
+}
+/// Rotation matrix (row-major) of a unit quaternion.
+pub fn quat_to_matrix(q: Quat) -> [[f64; 3]; 3] {
+    let [w, x, y, z] = q;
+    [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ]
+}
+/// Unit quaternion of a proper rotation matrix (Shepperd's method, stable for every angle).
+pub fn matrix_to_quat(m: [[f64; 3]; 3]) -> Quat {
+    let tr = m[0][0] + m[1][1] + m[2][2];
+    let q = if tr > 0.0 {
+        let s = (tr + 1.0).sqrt() * 2.0;
+        [0.25 * s, (m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s]
+    } else if m[0][0] > m[1][1] && m[0][0] > m[2][2] {
+        let s = (1.0 + m[0][0] - m[1][1] - m[2][2]).sqrt() * 2.0;
+        [(m[2][1] - m[1][2]) / s, 0.25 * s, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s]
+    } else if m[1][1] > m[2][2] {
+        let s = (1.0 + m[1][1] - m[0][0] - m[2][2]).sqrt() * 2.0;
+        [(m[0][2] - m[2][0]) / s, (m[0][1] + m[1][0]) / s, 0.25 * s, (m[1][2] + m[2][1]) / s]
+    } else {
+        let s = (1.0 + m[2][2] - m[0][0] - m[1][1]).sqrt() * 2.0;
+        [(m[1][0] - m[0][1]) / s, (m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, 0.25 * s]
+    };
+    quat_normalize(q)
+}
+
+/// Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations.
+/// Returns eigenvalues and the matrix whose columns are the eigenvectors (a proper rotation).
+pub fn symmetric_eigen(a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut a = a;
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _sweep in 0..50 {
+        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+        let scale_ = a[0][0].abs() + a[1][1].abs() + a[2][2].abs();
+        if off <= 1e-15 * scale_ || off == 0.0 {
+            break;
+        }
+        for (p, q) in [(0usize, 1usize), (0, 2), (1, 2)] {
+            if a[p][q].abs() < 1e-300 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // A <- J^T A J with J the Givens rotation in the (p, q) plane.
+            for k in 0..3 {
+                let akp = a[k][p];
+                let akq = a[k][q];
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let apk = a[p][k];
+                let aqk = a[q][k];
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for k in 0..3 {
+                let vkp = v[k][p];
+                let vkq = v[k][q];
+                v[k][p] = c * vkp - s * vkq;
+                v[k][q] = s * vkp + c * vkq;
+            }
+        }
+    }
+    let evals = [a[0][0], a[1][1], a[2][2]];
+    // Make the eigenvector basis right-handed so it is a rotation.
+    let c0 = [v[0][0], v[1][0], v[2][0]];
+    let c1 = [v[0][1], v[1][1], v[2][1]];
+    let c2 = [v[0][2], v[1][2], v[2][2]];
+    if dot(cross(c0, c1), c2) < 0.0 {
+        for row in v.iter_mut() {
+            row[2] = -row[2];
+        }
+    }
+    (evals, v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_round_trip_through_matrix() {
+        let q = quat_normalize([0.3, -0.5, 0.7, 0.2]);
+        let q2 = matrix_to_quat(quat_to_matrix(q));
+        let v = [0.1, 2.0, -0.7];
+        let a = rotate(q, v);
+        let b = rotate(q2, v);
+        for k in 0..3 {
+            assert!((a[k] - b[k]).abs() < 1e-14);
+        }
+        let back = rotate_inv(q, a);
+        for k in 0..3 {
+            assert!((back[k] - v[k]).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn jacobi_diagonalises_symmetric_matrix() {
+        let a = [[4.0, 1.0, -2.0], [1.0, 2.0, 0.5], [-2.0, 0.5, 3.0]];
+        let (l, v) = symmetric_eigen(a);
+        for k in 0..3 {
+            let x = [v[0][k], v[1][k], v[2][k]];
+            let ax = [dot(a[0], x), dot(a[1], x), dot(a[2], x)];
+            for i in 0..3 {
+                assert!((ax[i] - l[k] * x[i]).abs() < 1e-12);
+            }
+        }
+        assert!((l.iter().sum::<f64>() - 9.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,699 @@
+//! The simulation: materials, particles, walls and the step loop.
+//!
+//! One step is velocity Verlet: half kick, drift (walls move too), neighbour-list check, forces,
+//! half kick. Forces are computed per pair slot and per sphere–wall contact in parallel, each
+//! writing only its own slot, then gathered per body in a fixed order, so results are
+//! bit-identical whatever the number of threads.
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::contact::{contact_force, ContactHistory, ContactKinematics, MaterialPair, PairParams};
+use crate::error::{check_finite_vec, check_range, SimError};
+use crate::geometry::{Wall, WallHit, WallShape};
+use crate::integrate;
+use crate::io::vtk::VtkOutput;
+use crate::material::{Interaction, Material};
+use crate::math::*;
+use crate::neighbor::{CellGrid, NeighborList};
+use crate::shape::MassProperties;
+use crate::state::{BodySpec, ParticleState};
+
+/// Default time step as a fraction of the smallest Rayleigh time.
+pub const DEFAULT_RAYLEIGH_FRACTION: f64 = 0.2;
+/// Rebuilds between spatial reorderings of the particle arrays.
+const REORDER_EVERY: u64 = 16;
+
+/// A contact of one sphere with a wall, with its history.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct WallContact {
+    pub wall: u32,
+    pub feature: u32,
+    pub history: ContactHistory,
+    #[serde(skip)]
+    pub force: Vec3,
+    #[serde(skip)]
+    pub torque_body: Vec3,
+    #[serde(skip)]
+    pub point: Vec3,
+}
+
+#[derive(Clone, Copy, Default)]
+struct PairOut {
+    force: Vec3,
+    torque_i: Vec3,
+    torque_j: Vec3,
+}
+
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Simulation {
+    pub gravity: Vec3,
+    pub time: f64,
+    pub step: u64,
+    pub seed: u64,
+    dt: f64,
+    dt_user: bool,
+    pub skin: f64,
+    /// Largest overlap allowed, as a fraction of the smaller radius, before the run stops.
+    pub max_overlap_fraction: f64,
+    materials: Vec<Material>,
+    interactions: Vec<Option<Interaction>>,
+    pub particles: ParticleState,
+    pub walls: Vec<Wall>,
+    nlist: NeighborList,
+    wall_contacts: Vec<Vec<WallContact>>,
+    rebuild_requested: bool,
+    /// Whether `bodies.force`/`torque` hold the forces of the current state (else computed
+    /// before the first kick; computing twice would advance the tangential springs twice).
+    forces_valid: bool,
+    /// ParaView frames written during `run`, if enabled.
+    pub vtk: Option<VtkOutput>,
+    #[serde(skip)]
+    pair_out: Vec<PairOut>,
+    #[serde(skip)]
+    pair_table: Vec<Option<MaterialPair>>,
+}
+
+impl Simulation {
+    pub fn new(gravity: Vec3, seed: u64) -> Result<Self, SimError> {
+        check_finite_vec("gravity", gravity)?;
+        Ok(Simulation {
+            gravity,
+            time: 0.0,
+            step: 0,
+            seed,
+            dt: 0.0,
+            dt_user: false,
+            skin: 0.0,
+            max_overlap_fraction: 0.5,
+            materials: Vec::new(),
+            interactions: Vec::new(),
+            particles: ParticleState::default(),
+            walls: Vec::new(),
+            nlist: NeighborList::default(),
+            wall_contacts: Vec::new(),
+            rebuild_requested: true,
+            forces_valid: false,
+            vtk: None,
+            pair_out: Vec::new(),
+            pair_table: Vec::new(),
+        })
+    }
+
+    // ----- materials -----
+
+    pub fn add_material(&mut self, m: Material) -> Result<u32, SimError> {
+        if let Some(b) = &m.breakage {
+            b.validate()?;
+        }
+        let n = self.materials.len();
+        let mut table = vec![None; (n + 1) * (n + 1)];
+        for a in 0..n {
+            for b in 0..n {
+                table[a * (n + 1) + b] = self.interactions[a * n + b].clone();
+            }
+        }
+        self.materials.push(m);
+        self.interactions = table;
+        self.pair_table.clear();
+        Ok(n as u32)
+    }
+
+    pub fn material(&self, id: u32) -> &Material {
+        &self.materials[id as usize]
+    }
+
+    pub fn set_interaction(&mut self, a: u32, b: u32, it: Interaction) -> Result<(), SimError> {
+        let n = self.materials.len();
+        for (name, m) in [("first material", a), ("second material", b)] {
+            if m as usize >= n {
+                return Err(SimError::InvalidInput(format!("{name} id {m} is not a material of this simulation")));
+            }
+        }
+        self.interactions[a as usize * n + b as usize] = Some(it.clone());
+        self.interactions[b as usize * n + a as usize] = Some(it);
+        self.pair_table.clear();
+        self.forces_valid = false;
+        Ok(())
+    }
+
+    fn prepare_pair_table(&mut self) {
+        let n = self.materials.len();
+        if self.pair_table.len() == n * n {
+            return;
+        }
+        self.pair_table = (0..n * n)
+            .map(|k| {
+                self.interactions[k]
+                    .as_ref()
+                    .map(|it| MaterialPair::new(&self.materials[k / n], &self.materials[k % n], it))
+            })
+            .collect();
+    }
+
+    // ----- particles -----
+
+    fn check_material(&self, material: u32) -> Result<(), SimError> {
+        if material as usize >= self.materials.len() {
+            return Err(SimError::InvalidInput(format!("material id {material} is not a material of this simulation")));
+        }
+        Ok(())
+    }
+
+    pub fn add_sphere(&mut self, center: Vec3, radius: f64, material: u32, vel: Vec3, omega: Vec3) -> Result<u64, SimError> {
+        check_finite_vec("center", center)?;
+        check_finite_vec("velocity", vel)?;
+        check_finite_vec("angular_velocity", omega)?;
+        check_range("radius", radius, 1e-9, 100.0, "m")?;
+        self.check_material(material)?;
+        let rho = self.materials[material as usize].density;
+        let mass = rho * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
+        let i = 0.4 * mass * radius * radius;
+        Ok(self.push_body(BodySpec {
+            pos: center,
+            vel,
+            omega,
+            orient: QUAT_IDENTITY,
+            mass,
+            inertia: [i, i, i],
+            material,
+            diameter: 2.0 * radius,
+            fracture_energy: f64::INFINITY,
+            spheres: vec![(ZERO, radius)],
+        }))
+    }
+
+    /// Add a clump with world centre of mass `center`; `orientation` rotates the clump's own frame
+    /// (the frame `spheres` are given in) into the world.
+    pub fn add_clump(
+        &mut self,
+        spheres: &[[f64; 4]],
+        props: &MassProperties,
+        center: Vec3,
+        orientation: Quat,
+        material: u32,
+        vel: Vec3,
+        omega: Vec3,
+    ) -> Result<u64, SimError> {
+        check_finite_vec("center", center)?;
+        check_finite_vec("velocity", vel)?;
+        check_finite_vec("angular_velocity", omega)?;
+        self.check_material(material)?;
+        let qn = (orientation.iter().map(|x| x * x).sum::<f64>()).sqrt();
+        if !(qn > 0.0) || !qn.is_finite() {
+            return Err(SimError::InvalidInput(format!("orientation = {orientation:?} must be a non-zero quaternion (w, x, y, z)")));
+        }
+        let q_user = quat_normalize(orientation);
+        let qp = props.principal_orientation;
+        let rho = self.materials[material as usize].density;
+        let mass = rho * props.volume;
+        let inertia = scale(props.principal_moments, rho);
+        let offsets = spheres
+            .iter()
+            .map(|s| (rotate_inv(qp, sub([s[0], s[1], s[2]], props.center_of_mass)), s[3]))
+            .collect();
+        let d = (6.0 * props.volume / std::f64::consts::PI).cbrt();
+        Ok(self.push_body(BodySpec {
+            pos: center,
+            vel,
+            omega,
+            orient: quat_mul(q_user, qp),
+            mass,
+            inertia,
+            material,
+            diameter: d,
+            fracture_energy: f64::INFINITY,
+            spheres: offsets,
+        }))
+    }
+
+    fn push_body(&mut self, spec: BodySpec) -> u64 {
+        let n_new = spec.spheres.len();
+        let id = self.particles.push(spec);
+        for _ in 0..n_new {
+            self.wall_contacts.push(Vec::new());
+        }
+        self.rebuild_requested = true;
+        self.forces_valid = false;
+        if !self.dt_user {
+            self.dt = DEFAULT_RAYLEIGH_FRACTION * self.rayleigh_time();
+        }
+        id
+    }
+
+    /// Smallest Rayleigh time over all spheres (infinite without particles).
+    pub fn rayleigh_time(&self) -> f64 {
+        let s = &self.particles.spheres;
+        let b = &self.particles.bodies;
+        s.radius
+            .iter()
+            .zip(&s.body)
+            .map(|(r, bi)| self.materials[b.material[*bi as usize] as usize].rayleigh_time(*r))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn set_dt(&mut self, dt: f64) -> Result<(), SimError> {
+        let tr = self.rayleigh_time();
+        if !(dt > 0.0) || !dt.is_finite() {
+            return Err(SimError::InvalidInput(format!("dt = {dt} s must be positive and finite")));
+        }
+        if dt > tr {
+            return Err(SimError::InvalidInput(format!(
+                "dt = {dt:.4e} s is above the Rayleigh time {tr:.4e} s of the smallest sphere; allowed: (0, {tr:.4e}] s, default {:.4e} s",
+                DEFAULT_RAYLEIGH_FRACTION * tr
+            )));
+        }
+        self.dt = dt;
+        self.dt_user = true;
+        Ok(())
+    }
+
+    pub fn body_index(&self, id: u64) -> Option<usize> {
+        // Bodies are kept sorted only spatially, so look the id up; ids are unique.
+        self.particles.bodies.id.iter().position(|&x| x == id)
+    }
+
+    // ----- walls -----
+
+    pub fn add_wall(&mut self, shape: WallShape, material: u32) -> Result<u32, SimError> {
+        self.check_material(material)?;
+        self.walls.push(Wall::new(shape, material));
+        self.forces_valid = false;
+        Ok((self.walls.len() - 1) as u32)
+    }
+
+    pub fn wall_mut(&mut self, w: u32) -> Result<&mut Wall, SimError> {
+        let n = self.walls.len();
+        self.walls.get_mut(w as usize).ok_or_else(|| SimError::InvalidInput(format!("wall {w} does not exist ({n} walls)")))
+    }
+
+    /// Remove a wall from the run (a baffle pulled out); it stops interacting at once.
+    pub fn remove_wall(&mut self, w: u32) -> Result<(), SimError> {
+        self.wall_mut(w)?.enabled = false;
+        self.forces_valid = false;
+        for wc in &mut self.wall_contacts {
+            wc.retain(|c| c.wall != w);
+        }
+        Ok(())
+    }
+
+    // ----- running -----
+
+    fn check_ready(&mut self) -> Result<(), SimError> {
+        let tr = self.rayleigh_time();
+        if self.dt > tr {
+            return Err(SimError::InvalidInput(format!(
+                "dt = {:.4e} s is above the Rayleigh time {tr:.4e} s of the smallest sphere (a smaller sphere was added after dt was set)",
+                self.dt
+            )));
+        }
+        let n = self.materials.len();
+        let mut used = vec![false; n];
+        for &m in &self.particles.bodies.material {
+            used[m as usize] = true;
+        }
+        let missing = |a: usize, b: usize| -> SimError {
+            SimError::InvalidInput(format!(
+                "no interaction set between materials '{}' and '{}': call set_interaction for this pair",
+                self.materials[a].name, self.materials[b].name
+            ))
+        };
+        for a in 0..n {
+            for b in 0..n {
+                if used[a] && used[b] && self.interactions[a * n + b].is_none() && (a != b || self.particles.bodies.len() > 1) {
+                    return Err(missing(a, b));
+                }
+            }
+        }
+        for w in self.walls.iter().filter(|w| w.enabled) {
+            for a in 0..n {
+                if used[a] && self.interactions[a * n + w.material as usize].is_none() {
+                    return Err(missing(a, w.material as usize));
+                }
+            }
+        }
+        if self.skin == 0.0 {
+            // Default skin: 20 % of the largest radius.
+            let r_max = self.particles.spheres.radius.iter().cloned().fold(0.0, f64::max);
+            self.skin = 0.2 * r_max;
+        }
+        self.prepare_pair_table();
+        Ok(())
+    }
+
+    /// Advance `steps` steps; `on_step` is called after each with the step count so far and may
+    /// stop the run early by returning false.
+    pub fn run(&mut self, steps: u64, mut on_step: impl FnMut(&Simulation, u64) -> bool) -> Result<(), SimError> {
+        if self.particles.bodies.is_empty() {
+            for _ in 0..steps {
+                self.advance_walls();
+                self.time += self.dt.max(0.0);
+                self.step += 1;
+            }
+            return Ok(());
+        }
+        self.check_ready()?;
+        if !self.forces_valid {
+            self.compute_forces()?;
+            self.forces_valid = true;
+        }
+        for k in 0..steps {
+            self.one_step()?;
+            self.write_output()?;
+            if !on_step(self, k + 1) {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn write_output(&mut self) -> Result<(), SimError> {
+        if let Some(mut v) = self.vtk.take() {
+            let r = if self.step % v.interval == 0 { v.write_frame(self) } else { Ok(()) };
+            self.vtk = Some(v);
+            r?;
+        }
+        Ok(())
+    }
+
+    fn advance_walls(&mut self) {
+        let (t, dt) = (self.time, self.dt);
+        for w in self.walls.iter_mut() {
+            w.motion.advance(t, dt);
+        }
+    }
+
+    fn one_step(&mut self) -> Result<(), SimError> {
+        let h = 0.5 * self.dt;
+        integrate::kick(&mut self.particles.bodies, h);
+        integrate::drift(&mut self.particles, self.dt);
+        self.advance_walls();
+        self.time += self.dt;
+        self.step += 1;
+        self.compute_forces()?;
+        integrate::kick(&mut self.particles.bodies, h);
+        self.check_finite()
+    }
+
+    fn check_finite(&self) -> Result<(), SimError> {
+        let b = &self.particles.bodies;
+        let bad = (&b.pos, &b.vel, &b.omega).into_par_iter().any(|(p, v, w)| !(is_finite(*p) && is_finite(*v) && is_finite(*w)));
+        if bad {
+            let i = (0..b.len()).find(|&i| !(is_finite(b.pos[i]) && is_finite(b.vel[i]) && is_finite(b.omega[i]))).unwrap();
+            return Err(SimError::Unstable(format!(
+                "non-finite state at step {}, time {:.6e} s: body id {} has position {:?}, velocity {:?}",
+                self.step, self.time, b.id[i], b.pos[i], b.vel[i]
+            )));
+        }
+        Ok(())
+    }
+
+    fn maybe_rebuild(&mut self) {
+        let stale = self.rebuild_requested || self.nlist.stale(&self.particles.spheres.pos, self.skin);
+        if !stale {
+            return;
+        }
+        let mut map = None;
+        if self.nlist.builds % REORDER_EVERY == 0 {
+            map = Some(self.reorder_spatially());
+        }
+        let s = &self.particles.spheres;
+        self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, map.as_deref());
+        self.pair_out.resize(self.nlist.len(), PairOut::default());
+        self.rebuild_requested = false;
+    }
+
+    /// Sort bodies by grid cell so neighbours sit close in memory; returns the sphere index map.
+    fn reorder_spatially(&mut self) -> Vec<u32> {
+        let b = &self.particles.bodies;
+        let radius = &self.particles.spheres.radius;
+        let grid = CellGrid::new(&b.pos, radius, self.skin);
+        let mut order: Vec<usize> = (0..b.len()).collect();
+        order.sort_by_key(|&i| (grid.cell_index(b.pos[i]), b.id[i]));
+        let map = self.particles.reorder(&order);
+        let mut wc = vec![Vec::new(); self.wall_contacts.len()];
+        for (old, new) in map.iter().enumerate() {
+            if *new != u32::MAX {
+                wc[*new as usize] = std::mem::take(&mut self.wall_contacts[old]);
+            }
+        }
+        self.wall_contacts = wc;
+        map
+    }
+
+    fn compute_forces(&mut self) -> Result<(), SimError> {
+        self.maybe_rebuild();
+        let dt = self.dt;
+        let frac = self.max_overlap_fraction;
+        let too_deep = AtomicBool::new(false);
+        let nmat = self.materials.len();
+        let ps = &self.particles;
+        let (bodies, spheres) = (&ps.bodies, &ps.spheres);
+        let table = &self.pair_table;
+        let nl = &mut self.nlist;
+
+        // Sphere–sphere pairs.
+        (&mut nl.history, &mut self.pair_out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, out, &i, &j)| {
+            let (i, j) = (i as usize, j as usize);
+            let d = sub(spheres.pos[i], spheres.pos[j]);
+            let (ri, rj) = (spheres.radius[i], spheres.radius[j]);
+            let dist2 = norm2(d);
+            let cut = ri + rj;
+            if dist2 >= cut * cut {
+                *h = ContactHistory::default();
+                *out = PairOut::default();
+                return;
+            }
+            let dist = dist2.sqrt();
+            let overlap = cut - dist;
+            if overlap > frac * ri.min(rj) {
+                too_deep.store(true, Ordering::Relaxed);
+            }
+            let n = scale(d, 1.0 / dist);
+            let (bi, bj) = (spheres.body[i] as usize, spheres.body[j] as usize);
+            let c = sub(spheres.pos[i], scale(n, ri - 0.5 * overlap));
+            let (xi, xj) = (bodies.pos[bi], bodies.pos[bj]);
+            let vi = add(bodies.vel[bi], cross(bodies.omega[bi], sub(c, xi)));
+            let vj = add(bodies.vel[bj], cross(bodies.omega[bj], sub(c, xj)));
+            let mp = table[bodies.material[bi] as usize * nmat + bodies.material[bj] as usize].as_ref().unwrap();
+            let (mi, mj) = (bodies.mass[bi], bodies.mass[bj]);
+            let (ii, ij) = (min3(bodies.inertia[bi]), min3(bodies.inertia[bj]));
+            let p = PairParams {
+                e_star: mp.e_star,
+                g_star: mp.g_star,
+                r_star: ri * rj / (ri + rj),
+                m_star: mi * mj / (mi + mj),
+                damping: mp.damping,
+                friction: mp.friction,
+                rolling_friction: mp.rolling_friction,
+                rolling_model: mp.rolling_model,
+                rolling_damping: mp.rolling_damping,
+                lever_i: ri,
+                lever_j: rj,
+                rolling_inertia: ii * ij / (ii + ij),
+                rolling_inertia_contact: 1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj)),
+            };
+            let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
+            let f = contact_force(&k, &p, h, dt);
+            h.overlap = overlap;
+            *out = PairOut {
+                force: f.force,
+                torque_i: add(cross(sub(c, xi), f.force), f.torque_i),
+                torque_j: add(cross(sub(c, xj), scale(f.force, -1.0)), f.torque_j),
+            };
+        });
+
+        // Sphere–wall contacts.
+        let walls = &self.walls;
+        let time = self.time;
+        self.wall_contacts.par_iter_mut().enumerate().for_each_init(
+            || (Vec::<u32>::new(), Vec::<WallHit>::new()),
+            |(scratch, hits), (s, contacts)| {
+                let (c, r) = (spheres.pos[s], spheres.radius[s]);
+                let b = spheres.body[s] as usize;
+                let old = std::mem::take(contacts);
+                for (wi, w) in walls.iter().enumerate() {
+                    if !w.enabled {
+                        continue;
+                    }
+                    hits.clear();
+                    w.hits(c, r, scratch, hits);
+                    for hit in hits.iter() {
+                        if hit.overlap > frac * r {
+                            too_deep.store(true, Ordering::Relaxed);
+                        }
+                        let mut hist = old
+                            .iter()
+                            .find(|o| o.wall == wi as u32 && o.feature == hit.feature)
+                            .map(|o| o.history)
+                            .unwrap_or_default();
+                        let mp = table[bodies.material[b] as usize * nmat + w.material as usize].as_ref().unwrap();
+                        let m = bodies.mass[b];
+                        let ii = min3(bodies.inertia[b]);
+                        let p = PairParams {
+                            e_star: mp.e_star,
+                            g_star: mp.g_star,
+                            r_star: r,
+                            m_star: m,
+                            damping: mp.damping,
+                            friction: mp.friction,
+                            rolling_friction: mp.rolling_friction,
+                            rolling_model: mp.rolling_model,
+                            rolling_damping: mp.rolling_damping,
+                            lever_i: r,
+                            lever_j: 0.0,
+                            rolling_inertia: ii,
+                            rolling_inertia_contact: ii + m * r * r,
+                        };
+                        let xb = bodies.pos[b];
+                        let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(hit.point, xb)));
+                        let vw = w.motion.point_velocity(w.motion.velocity_at(time), hit.point);
+                        let k = ContactKinematics {
+                            normal: hit.normal,
+                            overlap: hit.overlap,
+                            rel_vel: sub(vp, vw),
+                            rel_omega: sub(bodies.omega[b], w.motion.omega),
+                        };
+                        let f = contact_force(&k, &p, &mut hist, dt);
+                        hist.overlap = hit.overlap;
+                        contacts.push(WallContact {
+                            wall: wi as u32,
+                            feature: hit.feature,
+                            history: hist,
+                            force: f.force,
+                            torque_body: add(cross(sub(hit.point, xb), f.force), f.torque_i),
+                            point: hit.point,
+                        });
+                    }
+                }
+            },
+        );
+
+        if too_deep.load(Ordering::Relaxed) {
+            return Err(self.overlap_error());
+        }
+        self.gather_forces();
+        Ok(())
+    }
+
+    /// Sum pair and wall contributions per body in a fixed order, plus gravity; wall loads too.
+    fn gather_forces(&mut self) {
+        let g = self.gravity;
+        let nl = &self.nlist;
+        let po = &self.pair_out;
+        let wc = &self.wall_contacts;
+        let b = &mut self.particles.bodies;
+        (&mut b.force, &mut b.torque, &b.mass, &b.first, &b.count).into_par_iter().for_each(|(f, t, m, first, count)| {
+            let mut fs = scale(g, *m);
+            let mut ts = ZERO;
+            for s in *first as usize..(*first + *count) as usize {
+                for k in nl.start[s] as usize..nl.start[s + 1] as usize {
+                    fs = add(fs, po[k].force);
+                    ts = add(ts, po[k].torque_i);
+                }
+                for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
+                    let k = nl.rslot[r] as usize;
+                    fs = sub(fs, po[k].force);
+                    ts = add(ts, po[k].torque_j);
+                }
+                for c in &wc[s] {
+                    fs = add(fs, c.force);
+                    ts = add(ts, c.torque_body);
+                }
+            }
+            *f = fs;
+            *t = ts;
+        });
+        for w in self.walls.iter_mut() {
+            w.force = ZERO;
+            w.torque = ZERO;
+        }
+        for contacts in wc {
+            for c in contacts {
+                let w = &mut self.walls[c.wall as usize];
+                let on_wall = scale(c.force, -1.0);
+                w.force = add(w.force, on_wall);
+                w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
+            }
+        }
+    }
+
+    fn overlap_error(&self) -> SimError {
+        let s = &self.particles.spheres;
+        let b = &self.particles.bodies;
+        let frac = self.max_overlap_fraction;
+        for k in 0..self.nlist.len() {
+            let (i, j) = (self.nlist.owner[k] as usize, self.nlist.partner[k] as usize);
+            let ov = s.radius[i] + s.radius[j] - norm(sub(s.pos[i], s.pos[j]));
+            if ov > frac * s.radius[i].min(s.radius[j]) {
+                return SimError::Unstable(format!(
+                    "overlap {:.3e} m between body ids {} and {} exceeds {} of the smaller radius at step {}, time {:.6e} s: lower dt or check the input",
+                    ov, b.id[s.body[i] as usize], b.id[s.body[j] as usize], frac, self.step, self.time
+                ));
+            }
+        }
+        for (si, contacts) in self.wall_contacts.iter().enumerate() {
+            for c in contacts {
+                let ov = c.history.overlap;
+                if ov > frac * s.radius[si] {
+                    return SimError::Unstable(format!(
+                        "overlap {:.3e} m between body id {} and wall {} exceeds {} of its radius at step {}, time {:.6e} s: lower dt, slow the wall, or check the geometry",
+                        ov, b.id[s.body[si] as usize], c.wall, frac, self.step, self.time
+                    ));
+                }
+            }
+        }
+        SimError::Unstable(format!("excessive overlap at step {}", self.step))
+    }
+
+    // ----- observables -----
+
+    pub fn kinetic_energy(&self) -> f64 {
+        let b = &self.particles.bodies;
+        let mut e = 0.0;
+        for i in 0..b.len() {
+            e += 0.5 * b.mass[i] * norm2(b.vel[i]) + 0.5 * dot(b.omega[i], b.ang_mom[i]);
+        }
+        e
+    }
+
+    pub fn materials(&self) -> &[Material] {
+        &self.materials
+    }
+
+    pub fn wall_contacts(&self) -> &[Vec<WallContact>] {
+        &self.wall_contacts
+    }
+
+    /// Number of sphere pairs in contact and their mean overlap (m).
+    pub fn contact_statistics(&self) -> (usize, f64) {
+        let s = &self.particles.spheres;
+        let mut n = 0;
+        let mut sum = 0.0;
+        for k in 0..self.nlist.len() {
+            let (i, j) = (self.nlist.owner[k] as usize, self.nlist.partner[k] as usize);
+            let ov = s.radius[i] + s.radius[j] - norm(sub(s.pos[i], s.pos[j]));
+            if ov > 0.0 {
+                n += 1;
+                sum += ov;
+            }
+        }
+        (n, if n > 0 { sum / n as f64 } else { 0.0 })
+    }
+
+    /// Rebuild derived caches after loading from a checkpoint.
+    pub(crate) fn after_load(&mut self) {
+        self.pair_table.clear();
+        self.prepare_pair_table();
+        self.pair_out = vec![PairOut::default(); self.nlist.len()];
+    }
+}
+
+#[inline]
+fn min3(v: Vec3) -> f64 {
+    v[0].min(v[1]).min(v[2])
+}

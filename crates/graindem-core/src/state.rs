@@ -1,0 +1,157 @@
+//! Particle state as structures of arrays: rigid bodies and the spheres they are made of.
+//!
+//! A body is a single sphere or a multi-sphere clump. Its frame is the principal frame (the
+//! inertia tensor is diagonal there), so rotation needs only the three principal moments.
+use serde::{Deserialize, Serialize};
+
+use crate::math::*;
+
+#[derive(Clone, Default, Serialize, Deserialize)]
+pub struct Bodies {
+    /// Stable handle: never reused, survives reordering.
+    pub id: Vec<u64>,
+    pub pos: Vec<Vec3>,
+    pub vel: Vec<Vec3>,
+    pub orient: Vec<Quat>,
+    /// Angular momentum in the world frame; ω is derived from it.
+    pub ang_mom: Vec<Vec3>,
+    pub omega: Vec<Vec3>,
+    pub mass: Vec<f64>,
+    /// Principal moments of inertia (kg m²).
+    pub inertia: Vec<Vec3>,
+    pub material: Vec<u32>,
+    pub force: Vec<Vec3>,
+    pub torque: Vec<Vec3>,
+    /// First sphere and number of spheres of the body in [`Spheres`].
+    pub first: Vec<u32>,
+    pub count: Vec<u32>,
+    /// Volume-equivalent diameter (m).
+    pub diameter: Vec<f64>,
+    /// Tavares state: current fracture energy (J/kg, infinite when unbreakable) and damage.
+    pub fracture_energy: Vec<f64>,
+    pub damage: Vec<f64>,
+}
+
+#[derive(Clone, Default, Serialize, Deserialize)]
+pub struct Spheres {
+    pub body: Vec<u32>,
+    /// Centre in the body's principal frame, relative to its centre of mass.
+    pub offset: Vec<Vec3>,
+    pub radius: Vec<f64>,
+    /// Centre in the world frame (updated after every drift).
+    pub pos: Vec<Vec3>,
+}
+
+/// Everything needed to create one body.
+pub struct BodySpec {
+    pub pos: Vec3,
+    pub vel: Vec3,
+    pub omega: Vec3,
+    pub orient: Quat,
+    pub mass: f64,
+    pub inertia: Vec3,
+    pub material: u32,
+    pub diameter: f64,
+    pub fracture_energy: f64,
+    /// (offset in principal frame, radius)
+    pub spheres: Vec<(Vec3, f64)>,
+}
+
+impl Bodies {
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+    /// ω = Q I⁻¹ Qᵀ L.
+    #[inline]
+    pub fn omega_from_momentum(orient: Quat, inertia: Vec3, l: Vec3) -> Vec3 {
+        let lb = rotate_inv(orient, l);
+        rotate(orient, [lb[0] / inertia[0], lb[1] / inertia[1], lb[2] / inertia[2]])
+    }
+    /// L = Q I Qᵀ ω.
+    #[inline]
+    pub fn momentum_from_omega(orient: Quat, inertia: Vec3, w: Vec3) -> Vec3 {
+        let wb = rotate_inv(orient, w);
+        rotate(orient, [wb[0] * inertia[0], wb[1] * inertia[1], wb[2] * inertia[2]])
+    }
+}
+
+#[derive(Clone, Default, Serialize, Deserialize)]
+pub struct ParticleState {
+    pub bodies: Bodies,
+    pub spheres: Spheres,
+    pub next_id: u64,
+}
+
+impl ParticleState {
+    pub fn push(&mut self, s: BodySpec) -> u64 {
+        let id = self.next_id;
+        self.next_id += 1;
+        let b = &mut self.bodies;
+        b.id.push(id);
+        b.pos.push(s.pos);
+        b.vel.push(s.vel);
+        b.orient.push(s.orient);
+        b.ang_mom.push(Bodies::momentum_from_omega(s.orient, s.inertia, s.omega));
+        b.omega.push(s.omega);
+        b.mass.push(s.mass);
+        b.inertia.push(s.inertia);
+        b.material.push(s.material);
+        b.force.push(ZERO);
+        b.torque.push(ZERO);
+        b.first.push(self.spheres.body.len() as u32);
+        b.count.push(s.spheres.len() as u32);
+        b.diameter.push(s.diameter);
+        b.fracture_energy.push(s.fracture_energy);
+        b.damage.push(0.0);
+        let bi = (b.id.len() - 1) as u32;
+        for (off, r) in s.spheres {
+            self.spheres.body.push(bi);
+            self.spheres.offset.push(off);
+            self.spheres.radius.push(r);
+            self.spheres.pos.push(add(s.pos, rotate(s.orient, off)));
+        }
+        id
+    }
+
+    /// Keep the bodies for which `keep` is true, in the order given by `order` (indices into the
+    /// current arrays). Returns the map old sphere index → new sphere index (u32::MAX if dropped).
+    pub fn reorder(&mut self, order: &[usize]) -> Vec<u32> {
+        let ob = std::mem::take(&mut self.bodies);
+        let os = std::mem::take(&mut self.spheres);
+        let mut sphere_map = vec![u32::MAX; os.body.len()];
+        let mut nb = Bodies::default();
+        let mut ns = Spheres::default();
+        for (new_b, &i) in order.iter().enumerate() {
+            nb.id.push(ob.id[i]);
+            nb.pos.push(ob.pos[i]);
+            nb.vel.push(ob.vel[i]);
+            nb.orient.push(ob.orient[i]);
+            nb.ang_mom.push(ob.ang_mom[i]);
+            nb.omega.push(ob.omega[i]);
+            nb.mass.push(ob.mass[i]);
+            nb.inertia.push(ob.inertia[i]);
+            nb.material.push(ob.material[i]);
+            nb.force.push(ob.force[i]);
+            nb.torque.push(ob.torque[i]);
+            nb.first.push(ns.body.len() as u32);
+            nb.count.push(ob.count[i]);
+            nb.diameter.push(ob.diameter[i]);
+            nb.fracture_energy.push(ob.fracture_energy[i]);
+            nb.damage.push(ob.damage[i]);
+            let f = ob.first[i] as usize;
+            for s in f..f + ob.count[i] as usize {
+                sphere_map[s] = ns.body.len() as u32;
+                ns.body.push(new_b as u32);
+                ns.offset.push(os.offset[s]);
+                ns.radius.push(os.radius[s]);
+                ns.pos.push(os.pos[s]);
+            }
+        }
+        self.bodies = nb;
+        self.spheres = ns;
+        sphere_map
+    }
+}
