@@ -1,4 +1,11 @@
-"""graindem: DEM engine and calibration toolkit for agricultural grains."""
-from graindem._core import __version__
+"""graindem: DEM engine and calibration toolkit for agricultural grains (Tavares breakage model).
 
-__all__ = ["__version__"]
+SI units throughout. `Simulation` runs the Rust core; `graindem.tavares` and
+`graindem.calibrate` hold the model equations and the fits.
+"""
+from graindem._core import __version__
+from graindem.clump import Clump, EllipsoidFit
+from graindem.materials import Material, Tavares
+from graindem.simulation import Simulation, SimulationError, Wall
+
+__all__ = ["__version__", "Clump", "EllipsoidFit", "Material", "Tavares", "Simulation", "SimulationError", "Wall"]

@@ -272,6 +272,28 @@ impl Simulation {
         Ok(())
     }
 
+    /// Overwrite a body's position, velocity or angular velocity (e.g. to set up an impact).
+    pub fn set_body_state(&mut self, i: usize, pos: Option<Vec3>, vel: Option<Vec3>, omega: Option<Vec3>) -> Result<(), SimError> {
+        let b = &mut self.particles.bodies;
+        if let Some(p) = pos {
+            check_finite_vec("position", p)?;
+            b.pos[i] = p;
+            self.rebuild_requested = true;
+        }
+        if let Some(v) = vel {
+            check_finite_vec("velocity", v)?;
+            b.vel[i] = v;
+        }
+        if let Some(w) = omega {
+            check_finite_vec("angular_velocity", w)?;
+            b.omega[i] = w;
+            b.ang_mom[i] = crate::state::Bodies::momentum_from_omega(b.orient[i], b.inertia[i], w);
+        }
+        integrate::update_sphere_positions(&mut self.particles);
+        self.forces_valid = false;
+        Ok(())
+    }
+
     pub fn body_index(&self, id: u64) -> Option<usize> {
         // Bodies are kept sorted only spatially, so look the id up; ids are unique.
         self.particles.bodies.id.iter().position(|&x| x == id)

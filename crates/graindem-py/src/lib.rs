@@ -1,7 +1,426 @@
+//! Python bindings of graindem-core: argument conversion and error mapping only.
+use pyo3::create_exception;
+use pyo3::exceptions::{PyIOError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+
+use graindem_core::breakage::TavaresParams;
+use graindem_core::geometry::{BoxInside, Cylinder, Plane, TriMesh, Velocity, WallShape};
+use graindem_core::io::{checkpoint, vtk::VtkOutput};
+use graindem_core::math::{normalized, Vec3};
+use graindem_core::shape::{union_mass_properties, DEFAULT_RESOLUTION};
+use graindem_core::{Interaction, Material, RollingModel, SimError, Simulation};
+
+create_exception!(_core, SimulationError, PyRuntimeError, "The run cannot go on: NaN, excessive overlap.");
+
+fn to_py(e: SimError) -> PyErr {
+    match e {
+        SimError::InvalidInput(m) => PyValueError::new_err(m),
+        SimError::Unstable(m) => SimulationError::new_err(m),
+        SimError::Io(m) => PyIOError::new_err(m),
+    }
+}
+
+fn flat(v: &[Vec3]) -> Vec<f64> {
+    v.iter().flat_map(|x| x.iter().copied()).collect()
+}
+
+#[pyclass(name = "Simulation", module = "graindem._core")]
+struct PySimulation {
+    sim: Simulation,
+    pool: Option<rayon::ThreadPool>,
+    threads: usize,
+}
+
+impl PySimulation {
+    fn index(&self, id: u64) -> PyResult<usize> {
+        self.sim.body_index(id).ok_or_else(|| PyValueError::new_err(format!("no body with id {id}")))
+    }
+    fn wall_check(&self, w: u32) -> PyResult<()> {
+        if w as usize >= self.sim.walls.len() {
+            return Err(PyValueError::new_err(format!("wall {w} does not exist ({} walls)", self.sim.walls.len())));
+        }
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl PySimulation {
+    #[new]
+    #[pyo3(signature = (gravity, seed))]
+    fn new(gravity: [f64; 3], seed: u64) -> PyResult<Self> {
+        Ok(PySimulation { sim: Simulation::new(gravity, seed).map_err(to_py)?, pool: None, threads: 0 })
+    }
+
+    #[pyo3(signature = (name, density, shear_modulus, poisson, breakage=None))]
+    fn add_material(&mut self, name: &str, density: f64, shear_modulus: f64, poisson: f64, breakage: Option<&Bound<'_, PyDict>>) -> PyResult<u32> {
+        let mut m = Material::new(name, density, shear_modulus, poisson).map_err(to_py)?;
+        if let Some(d) = breakage {
+            let get = |k: &str| -> PyResult<f64> {
+                d.get_item(k)?.ok_or_else(|| PyValueError::new_err(format!("breakage parameter '{k}' is missing")))?.extract()
+            };
+            m.breakage = Some(TavaresParams {
+                e_inf: get("e_inf")?,
+                d0: get("d0")?,
+                phi: get("phi")?,
+                sigma: get("sigma")?,
+                gamma: get("gamma")?,
+                a: get("a")?,
+                b: get("b")?,
+                e_max_ratio: get("e_max_ratio")?,
+                d_min: get("d_min")?,
+                e_min: get("e_min")?,
+                shear_fraction: get("shear_fraction")?,
+                kp_over_ks: get("kp_over_ks")?,
+            });
+        }
+        self.sim.add_material(m).map_err(to_py)
+    }
+
+    #[pyo3(signature = (a, b, restitution, friction, rolling_friction, rolling_model, rolling_damping))]
+    fn set_interaction(&mut self, a: u32, b: u32, restitution: f64, friction: f64, rolling_friction: f64, rolling_model: &str, rolling_damping: f64) -> PyResult<()> {
+        let model = match rolling_model.to_ascii_lowercase().as_str() {
+            "cdt" | "standard" | "a" => RollingModel::Cdt,
+            "epsd" | "c" => RollingModel::Epsd,
+            other => return Err(PyValueError::new_err(format!("rolling_model = '{other}': allowed are 'cdt' (constant torque, EDEM standard) and 'epsd' (elastic-plastic spring-dashpot)"))),
+        };
+        let it = Interaction::new(restitution, friction, rolling_friction, model, rolling_damping).map_err(to_py)?;
+        self.sim.set_interaction(a, b, it).map_err(to_py)
+    }
+
+    fn add_sphere(&mut self, center: [f64; 3], radius: f64, material: u32, velocity: [f64; 3], angular_velocity: [f64; 3]) -> PyResult<u64> {
+        self.sim.add_sphere(center, radius, material, velocity, angular_velocity).map_err(to_py)
+    }
+
+    #[pyo3(signature = (spheres, center, orientation, material, velocity, angular_velocity, resolution=DEFAULT_RESOLUTION))]
+    fn add_clump(&mut self, spheres: Vec<[f64; 4]>, center: [f64; 3], orientation: [f64; 4], material: u32, velocity: [f64; 3], angular_velocity: [f64; 3], resolution: usize) -> PyResult<u64> {
+        let props = union_mass_properties(&spheres, resolution).map_err(to_py)?;
+        self.sim.add_clump(&spheres, &props, center, orientation, material, velocity, angular_velocity).map_err(to_py)
+    }
+
+    fn add_plane(&mut self, point: [f64; 3], normal: [f64; 3], material: u32) -> PyResult<u32> {
+        let n = normalized(normal);
+        if n == [0.0; 3] || !n.iter().all(|x| x.is_finite()) {
+            return Err(PyValueError::new_err(format!("normal = {normal:?} must be a non-zero finite vector")));
+        }
+        self.sim.add_wall(WallShape::Plane(Plane { point, normal: n }), material).map_err(to_py)
+    }
+
+    #[pyo3(signature = (lo, hi, material, open_faces=Vec::new()))]
+    fn add_box(&mut self, lo: [f64; 3], hi: [f64; 3], material: u32, open_faces: Vec<String>) -> PyResult<u32> {
+        for k in 0..3 {
+            if !(hi[k] > lo[k]) {
+                return Err(PyValueError::new_err(format!("box hi = {hi:?} must exceed lo = {lo:?} on every axis")));
+            }
+        }
+        let names = ["-x", "+x", "-y", "+y", "-z", "+z"];
+        let mut open = [false; 6];
+        for f in &open_faces {
+            let k = names.iter().position(|n| n == f).ok_or_else(|| PyValueError::new_err(format!("open face '{f}': allowed are {names:?}")))?;
+            open[k] = true;
+        }
+        self.sim.add_wall(WallShape::Box(BoxInside { lo, hi, open }), material).map_err(to_py)
+    }
+
+    fn add_cylinder(&mut self, base: [f64; 3], axis: [f64; 3], radius: f64, length: f64, material: u32, capped: bool) -> PyResult<u32> {
+        if !(radius > 0.0) || !(length > 0.0) {
+            return Err(PyValueError::new_err(format!("cylinder radius = {radius} m and length = {length} m must be > 0")));
+        }
+        let a = normalized(axis);
+        if a == [0.0; 3] {
+            return Err(PyValueError::new_err(format!("axis = {axis:?} must be a non-zero vector")));
+        }
+        self.sim.add_wall(WallShape::Cylinder(Cylinder { base, axis: a, radius, length, capped }), material).map_err(to_py)
+    }
+
+    fn add_mesh(&mut self, vertices: Vec<[f64; 3]>, triangles: Vec<[u32; 3]>, material: u32) -> PyResult<u32> {
+        let m = TriMesh::new(vertices, triangles).map_err(to_py)?;
+        self.sim.add_wall(WallShape::Mesh(m), material).map_err(to_py)
+    }
+
+    fn material_names(&self) -> Vec<String> {
+        self.sim.materials().iter().map(|m| m.name.clone()).collect()
+    }
+
+    fn remove_wall(&mut self, w: u32) -> PyResult<()> {
+        self.sim.remove_wall(w).map_err(to_py)
+    }
+    fn wall_enabled(&self, w: u32) -> PyResult<bool> {
+        self.wall_check(w)?;
+        Ok(self.sim.walls[w as usize].enabled)
+    }
+    fn wall_set_velocity(&mut self, w: u32, velocity: [f64; 3]) -> PyResult<()> {
+        self.sim.wall_mut(w).map_err(to_py)?.motion.velocity = Velocity::Constant(velocity);
+        Ok(())
+    }
+    /// Knots (time s, velocity) of a piecewise-linear velocity; times must increase.
+    fn wall_set_velocity_profile(&mut self, w: u32, knots: Vec<(f64, [f64; 3])>) -> PyResult<()> {
+        if knots.is_empty() || knots.windows(2).any(|k| !(k[1].0 >= k[0].0)) {
+            return Err(PyValueError::new_err("velocity profile: needs at least one knot and non-decreasing times"));
+        }
+        self.sim.wall_mut(w).map_err(to_py)?.motion.velocity = Velocity::PiecewiseLinear(knots);
+        Ok(())
+    }
+    fn wall_velocity(&self, w: u32) -> PyResult<[f64; 3]> {
+        self.wall_check(w)?;
+        Ok(self.sim.walls[w as usize].motion.velocity_at(self.sim.time))
+    }
+    /// Rotation at angular velocity `omega` (rad/s) about the axis through `pivot` (rest frame).
+    fn wall_set_rotation(&mut self, w: u32, pivot: [f64; 3], omega: [f64; 3]) -> PyResult<()> {
+        let m = &mut self.sim.wall_mut(w).map_err(to_py)?.motion;
+        m.set_pivot(pivot);
+        m.omega = omega;
+        Ok(())
+    }
+    fn wall_angular_velocity(&self, w: u32) -> PyResult<[f64; 3]> {
+        self.wall_check(w)?;
+        Ok(self.sim.walls[w as usize].motion.omega)
+    }
+    fn wall_displacement(&self, w: u32) -> PyResult<[f64; 3]> {
+        self.wall_check(w)?;
+        Ok(self.sim.walls[w as usize].motion.displacement)
+    }
+    fn wall_force(&self, w: u32) -> PyResult<[f64; 3]> {
+        self.wall_check(w)?;
+        Ok(self.sim.walls[w as usize].force)
+    }
+    fn wall_torque(&self, w: u32) -> PyResult<[f64; 3]> {
+        self.wall_check(w)?;
+        Ok(self.sim.walls[w as usize].torque)
+    }
+    fn wall_pivot(&self, w: u32) -> PyResult<[f64; 3]> {
+        self.wall_check(w)?;
+        Ok(self.sim.walls[w as usize].motion.pivot_world())
+    }
+    fn wall_count(&self) -> usize {
+        self.sim.walls.len()
+    }
+
+    /// Advance `steps` steps, calling `callback(steps_done)` every `every` steps (GIL released
+    /// in between); the callback may return False to stop. Ctrl-C stops between chunks.
+    #[pyo3(signature = (steps, callback=None, every=1000))]
+    fn run(&mut self, py: Python<'_>, steps: u64, callback: Option<PyObject>, every: u64) -> PyResult<u64> {
+        let every = every.max(1);
+        let mut done = 0u64;
+        while done < steps {
+            let chunk = every.min(steps - done);
+            let sim = &mut self.sim;
+            let pool = &self.pool;
+            let r = py.allow_threads(|| match pool {
+                Some(p) => p.install(|| sim.run(chunk, |_, _| true)),
+                None => sim.run(chunk, |_, _| true),
+            });
+            r.map_err(to_py)?;
+            done += chunk;
+            py.check_signals()?;
+            if let Some(cb) = &callback {
+                let go = cb.call1(py, (done,))?;
+                if go.bind(py).is_truthy()? == false && !go.is_none(py) {
+                    break;
+                }
+            }
+        }
+        Ok(done)
+    }
+
+    #[getter]
+    fn threads(&self) -> usize {
+        self.threads
+    }
+    #[setter]
+    fn set_threads(&mut self, n: usize) -> PyResult<()> {
+        if n == 0 {
+            self.pool = None;
+        } else {
+            let p = rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            self.pool = Some(p);
+        }
+        self.threads = n;
+        Ok(())
+    }
+
+    #[getter]
+    fn time(&self) -> f64 {
+        self.sim.time
+    }
+    #[getter]
+    fn step(&self) -> u64 {
+        self.sim.step
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.sim.seed
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.sim.dt()
+    }
+    #[setter]
+    fn set_dt(&mut self, dt: f64) -> PyResult<()> {
+        self.sim.set_dt(dt).map_err(to_py)
+    }
+    fn rayleigh_time(&self) -> f64 {
+        self.sim.rayleigh_time()
+    }
+    #[getter]
+    fn skin(&self) -> f64 {
+        self.sim.skin
+    }
+    #[setter]
+    fn set_skin(&mut self, s: f64) -> PyResult<()> {
+        if !(s >= 0.0) || !s.is_finite() {
+            return Err(PyValueError::new_err(format!("skin = {s} m must be >= 0 (0 picks 20 % of the largest radius)")));
+        }
+        self.sim.skin = s;
+        Ok(())
+    }
+    #[getter]
+    fn max_overlap_fraction(&self) -> f64 {
+        self.sim.max_overlap_fraction
+    }
+    #[setter]
+    fn set_max_overlap_fraction(&mut self, f: f64) -> PyResult<()> {
+        if !(f > 0.0 && f <= 1.0) {
+            return Err(PyValueError::new_err(format!("max_overlap_fraction = {f} must be in (0, 1]")));
+        }
+        self.sim.max_overlap_fraction = f;
+        Ok(())
+    }
+    #[getter]
+    fn count(&self) -> usize {
+        self.sim.particles.bodies.len()
+    }
+    #[getter]
+    fn sphere_count(&self) -> usize {
+        self.sim.particles.spheres.pos.len()
+    }
+
+    fn ids(&self) -> Vec<u64> {
+        self.sim.particles.bodies.id.clone()
+    }
+    fn positions(&self) -> Vec<f64> {
+        flat(&self.sim.particles.bodies.pos)
+    }
+    fn velocities(&self) -> Vec<f64> {
+        flat(&self.sim.particles.bodies.vel)
+    }
+    fn angular_velocities(&self) -> Vec<f64> {
+        flat(&self.sim.particles.bodies.omega)
+    }
+    fn angular_momenta(&self) -> Vec<f64> {
+        flat(&self.sim.particles.bodies.ang_mom)
+    }
+    fn orientations(&self) -> Vec<f64> {
+        self.sim.particles.bodies.orient.iter().flat_map(|q| q.iter().copied()).collect()
+    }
+    fn forces(&self) -> Vec<f64> {
+        flat(&self.sim.particles.bodies.force)
+    }
+    fn masses(&self) -> Vec<f64> {
+        self.sim.particles.bodies.mass.clone()
+    }
+    fn diameters(&self) -> Vec<f64> {
+        self.sim.particles.bodies.diameter.clone()
+    }
+    fn principal_inertia(&self) -> Vec<f64> {
+        flat(&self.sim.particles.bodies.inertia)
+    }
+    fn sphere_positions(&self) -> Vec<f64> {
+        flat(&self.sim.particles.spheres.pos)
+    }
+    fn sphere_radii(&self) -> Vec<f64> {
+        self.sim.particles.spheres.radius.clone()
+    }
+    fn sphere_bodies(&self) -> Vec<u64> {
+        let s = &self.sim.particles.spheres;
+        s.body.iter().map(|&b| self.sim.particles.bodies.id[b as usize]).collect()
+    }
+    fn fracture_energy(&self, ids: Vec<u64>) -> PyResult<Vec<f64>> {
+        ids.iter().map(|&id| Ok(self.sim.particles.bodies.fracture_energy[self.index(id)?])).collect()
+    }
+    fn damage(&self, ids: Vec<u64>) -> PyResult<Vec<f64>> {
+        ids.iter().map(|&id| Ok(self.sim.particles.bodies.damage[self.index(id)?])).collect()
+    }
+    fn kinetic_energy(&self) -> f64 {
+        self.sim.kinetic_energy()
+    }
+    /// (number of sphere pairs in contact, their mean overlap in m)
+    fn contact_statistics(&self) -> (usize, f64) {
+        self.sim.contact_statistics()
+    }
+
+    #[pyo3(signature = (id, position=None, velocity=None, angular_velocity=None))]
+    fn set_body_state(&mut self, id: u64, position: Option<[f64; 3]>, velocity: Option<[f64; 3]>, angular_velocity: Option<[f64; 3]>) -> PyResult<()> {
+        let i = self.index(id)?;
+        self.sim.set_body_state(i, position, velocity, angular_velocity).map_err(to_py)
+    }
+
+    #[pyo3(signature = (directory, interval, prefix="graindem", plane_size=0.1))]
+    fn enable_vtk(&mut self, directory: PathBuf, interval: u64, prefix: &str, plane_size: f64) -> PyResult<()> {
+        self.sim.vtk = Some(VtkOutput::new(directory, prefix, interval, plane_size).map_err(to_py)?);
+        Ok(())
+    }
+    fn write_vtk_frame(&mut self) -> PyResult<()> {
+        let mut v = self.sim.vtk.take().ok_or_else(|| PyValueError::new_err("VTK output is not enabled: call enable_vtk first"))?;
+        let r = v.write_frame(&self.sim);
+        self.sim.vtk = Some(v);
+        r.map_err(to_py)
+    }
+
+    fn save(&self, path: PathBuf) -> PyResult<()> {
+        checkpoint::save(&self.sim, &path).map_err(to_py)
+    }
+    #[staticmethod]
+    fn load(path: PathBuf) -> PyResult<Self> {
+        Ok(PySimulation { sim: checkpoint::load(&path).map_err(to_py)?, pool: None, threads: 0 })
+    }
+}
+
+/// Mass properties per unit density of the union of spheres (x, y, z, r).
+#[pyfunction]
+#[pyo3(signature = (spheres, resolution=DEFAULT_RESOLUTION))]
+fn clump_mass_properties<'py>(py: Python<'py>, spheres: Vec<[f64; 4]>, resolution: usize) -> PyResult<Bound<'py, PyDict>> {
+    let p = union_mass_properties(&spheres, resolution).map_err(to_py)?;
+    let d = PyDict::new(py);
+    d.set_item("volume", p.volume)?;
+    d.set_item("center_of_mass", p.center_of_mass)?;
+    d.set_item("inertia", p.inertia)?;
+    d.set_item("principal_moments", p.principal_moments)?;
+    d.set_item("principal_orientation", p.principal_orientation)?;
+    Ok(d)
+}
+
+/// Read an STL file (ASCII or binary) scaled by `scale` to metres: (vertices, triangles, facets
+/// whose stored normal disagrees with their winding). Vertices are welded.
+#[pyfunction]
+fn read_stl(path: PathBuf, scale: f64) -> PyResult<(Vec<[f64; 3]>, Vec<[u32; 3]>, usize)> {
+    let bytes = std::fs::read(&path).map_err(|e| PyIOError::new_err(format!("{}: {e}", path.display())))?;
+    TriMesh::read_stl(&bytes, scale, &path.display().to_string()).map_err(to_py)
+}
+
+/// (open edges, inconsistently wound edges, signed volume) of a triangle mesh.
+#[pyfunction]
+fn mesh_check(vertices: Vec<[f64; 3]>, triangles: Vec<[u32; 3]>) -> PyResult<(usize, usize, f64)> {
+    let m = TriMesh::new(vertices, triangles).map_err(to_py)?;
+    let (open, bad) = m.topology_defects();
+    Ok((open, bad, m.signed_volume()))
+}
+
+/// Restitution an isolated impact gives with the engine's dashpot at damping coefficient g.
+#[pyfunction]
+fn restitution_for_damping(g: f64) -> f64 {
+    graindem_core::material::restitution_for_damping(g)
+}
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", graindem_core::VERSION)?;
+    m.add("SimulationError", m.py().get_type::<SimulationError>())?;
+    m.add_class::<PySimulation>()?;
+    m.add_function(wrap_pyfunction!(clump_mass_properties, m)?)?;
+    m.add_function(wrap_pyfunction!(read_stl, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh_check, m)?)?;
+    m.add_function(wrap_pyfunction!(restitution_for_damping, m)?)?;
     Ok(())
 }

@@ -83,6 +83,13 @@ impl Motion {
     pub fn dir_to_world(&self, v: Vec3) -> Vec3 {
         rotate(self.rotation, v)
     }
+    /// Move the pivot (rest frame) without moving the wall: d' = d + R(P' − P) − (P' − P).
+    pub fn set_pivot(&mut self, pivot: Vec3) {
+        let shift = sub(pivot, self.pivot);
+        self.displacement = add(self.displacement, sub(rotate(self.rotation, shift), shift));
+        self.pivot = pivot;
+    }
+
     /// Current position of the pivot (the point torques are reported about).
     pub fn pivot_world(&self) -> Vec3 {
         add(self.pivot, self.displacement)
