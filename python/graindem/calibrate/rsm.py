@@ -68,8 +68,11 @@ class ResponseSurface:
         return np.asarray(self._actual_fit.predict(self._design(df, coded=False)), dtype=float)
 
     def _predict_coded(self, x: np.ndarray) -> float:
-        frame = pd.DataFrame({f"x{i}": [float(v)] for i, v in enumerate(x)})
-        return float(np.asarray(self._coded_fit.predict(frame))[0])
+        """The polynomial in coded units, evaluated directly (the solver calls it many times)."""
+        b = self.coefficients_coded.to_numpy()
+        k = len(self.factors)
+        pairs = [x[i] * x[j] for i, j in combinations(range(k), 2)]
+        return float(b @ np.concatenate([[1.0], x, pairs, np.asarray(x) ** 2]))
 
     def prediction_interval(self, point: dict[str, float], confidence: float = 0.95) -> tuple[float, float, float]:
         """(prediction, low, high) of a new observation at point (actual units)."""

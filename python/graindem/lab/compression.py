@@ -11,7 +11,7 @@ from graindem.lab.size import equivalent_diameter
 
 __all__ = [
     "GRAIN_COLUMNS", "CURVE_COLUMNS", "FracturePoint", "fracture_point", "fracture_energy",
-    "rank_probability", "reduce_compression",
+    "rank_probability", "reduce_compression", "reduce_curves",
 ]
 
 GRAIN_COLUMNS = [
@@ -82,6 +82,12 @@ def reduce_compression(grains_path, curves_path, drop_fraction=0.3, min_peak_fra
     """Per grain: equivalent diameter, mass, fracture force and displacement, W (J) and E = W/m (J/kg)."""
     grains = read_table(grains_path, GRAIN_COLUMNS)
     curves = read_table(curves_path, CURVE_COLUMNS, sheet=curves_sheet)
+    return reduce_curves(grains, curves, drop_fraction, min_peak_fraction)
+
+
+def reduce_curves(grains: pd.DataFrame, curves: pd.DataFrame, drop_fraction=0.3, min_peak_fraction=0.2) -> pd.DataFrame:
+    """reduce_compression on tables already read (GRAIN_COLUMNS and CURVE_COLUMNS, SI)."""
+    grains_path, curves_path = grains.attrs.get("source", "grains"), curves.attrs.get("source", "curves")
     rows = []
     for _, g in grains.iterrows():
         curve = curves[curves["grain"] == g["grain"]]
