@@ -162,7 +162,8 @@ def _anova(data: pd.DataFrame, labels: list[str], formulas: list[str], full_fit,
         reduced = smf.ols(_formula([t for t in formulas if t != term]), data).fit()
         rows[label] = (float(reduced.ssr) - sse, 1.0)
     table = pd.DataFrame([(k, ss, df, ss / df) for k, (ss, df) in rows.items()], columns=["source", "SS", "df", "MS"])
-    table["F"] = table["MS"] / mse
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table["F"] = table["MS"] / np.float64(mse)
     table["p"] = stats.f.sf(table["F"], table["df"], df_res)
     # pure error from replicated factor settings; lack of fit is the rest of the residual
     keys = pd.Series([tuple(np.round(r, 12)) for r in design])
@@ -172,7 +173,8 @@ def _anova(data: pd.DataFrame, labels: list[str], formulas: list[str], full_fit,
     extra = [("Residual", sse, df_res, mse, np.nan, np.nan)]
     if df_pe > 0 and df_res - df_pe > 0:
         ss_lof, df_lof = sse - ss_pe, df_res - df_pe
-        f_lof = (ss_lof / df_lof) / (ss_pe / df_pe)
+        with np.errstate(divide="ignore", invalid="ignore"):   # exact replicates: F is inf, not an error
+            f_lof = float(np.float64(ss_lof / df_lof) / np.float64(ss_pe / df_pe))
         extra += [("Lack of fit", ss_lof, df_lof, ss_lof / df_lof, f_lof, float(stats.f.sf(f_lof, df_lof, df_pe))),
                   ("Pure error", ss_pe, df_pe, ss_pe / df_pe, np.nan, np.nan)]
     else:
