@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from graindem import tavares
-from graindem.calibrate import figures, output
+from graindem.calibrate import figures, output, reproduction
 from graindem.calibrate.damage import fit_damage_gamma
 from graindem.calibrate.fracture import IllConditionedWarning, fit_lognormal, fit_size_effect, weighted_e50
 from graindem.calibrate.reproduction import FIT_REL_TOL, Row, compare, printed_literals, rounding_tolerance
@@ -187,8 +187,8 @@ def _response_surface(study, rows, results, out, table2_mean):
     literal = study.literals
     for key, source in anova_keys.items():
         printed_vals = [s.strip() for s in literal[f"anova_table5.{key}"].strip("[]").split(",")]
-        for what, col, val, text in zip(("SS", "df", "F"), ("SS", "df", "F"), table5[key], printed_vals):
-            rows.append(compare(PUB, "Table 5 ANOVA", f"{source} {what}", val, fit.anova.loc[source, col],
+        for col, val, text in zip(("SS", "df", "F"), table5[key], printed_vals):
+            rows.append(compare(PUB, "Table 5 ANOVA", f"{source} {col}", val, fit.anova.loc[source, col],
                                 printed=text))
         p_text = study.extra.get("table5_p", {}).get(key)
         if p_text is not None:
@@ -503,8 +503,7 @@ def run_study(folder, out=None) -> pd.DataFrame:
         _synthetic_repose(study, rows, results, out)
     table = pd.DataFrame([r.as_dict() for r in rows])
     meta = {"graindem_version": _version(), "seed": None, "inputs_sha256": _inputs_hash(study),
-            "study": str(study.folder), "tolerance_rule": __import__("graindem.calibrate.reproduction",
-                                                                      fromlist=["x"]).__doc__.strip()}
+            "study": str(study.folder), "tolerance_rule": reproduction.__doc__.strip()}
     output.write_csv(out / "reproduction.csv", table)
     output.write_json(out / "reproduction.json", {"meta": meta, "rows": table.to_dict(orient="records")})
     output.write_json(out / "results.json", {"meta": meta, **results})
