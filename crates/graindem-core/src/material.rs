@@ -16,7 +16,7 @@ pub struct Material {
 
 impl Material {
     pub fn new(name: &str, density: f64, shear_modulus: f64, poisson: f64) -> Result<Self, SimError> {
-        check_range("Material.density", density, 1e-6, 1e6, "kg/m³")?;
+        check_range("Material.density", density, 1e-6, 1e8, "kg/m³")?;
         check_range("Material.shear_modulus", shear_modulus, 1e2, 1e15, "Pa")?;
         check_range("Material.poisson", poisson, -0.999, 0.4999, "")?;
         Ok(Material { name: name.to_string(), density, shear_modulus, poisson, breakage: None })

@@ -334,10 +334,11 @@ impl Simulation {
             )));
         }
         let n = self.materials.len();
-        let mut used = vec![false; n];
+        let mut used_by = vec![0usize; n];
         for &m in &self.particles.bodies.material {
-            used[m as usize] = true;
+            used_by[m as usize] += 1;
         }
+        let used: Vec<bool> = used_by.iter().map(|&c| c > 0).collect();
         let missing = |a: usize, b: usize| -> SimError {
             SimError::InvalidInput(format!(
                 "no interaction set between materials '{}' and '{}': call set_interaction for this pair",
@@ -346,7 +347,7 @@ impl Simulation {
         };
         for a in 0..n {
             for b in 0..n {
-                if used[a] && used[b] && self.interactions[a * n + b].is_none() && (a != b || self.particles.bodies.len() > 1) {
+                if used[a] && used[b] && self.interactions[a * n + b].is_none() && (a != b || used_by[a] > 1) {
                     return Err(missing(a, b));
                 }
             }
@@ -572,8 +573,11 @@ impl Simulation {
                             rolling_inertia_contact: ii + m * r * r,
                         };
                         let xb = bodies.pos[b];
-                        let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(hit.point, xb)));
-                        let vw = w.motion.point_velocity(w.motion.velocity_at(time), hit.point);
+                        // Contact point halfway into the overlap, as for sphere pairs: the lever
+                        // arm of the tangential force is R − δ/2.
+                        let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
+                        let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(cp, xb)));
+                        let vw = w.motion.point_velocity(w.motion.velocity_at(time), cp);
                         let k = ContactKinematics {
                             normal: hit.normal,
                             overlap: hit.overlap,
@@ -587,8 +591,8 @@ impl Simulation {
                             feature: hit.feature,
                             history: hist,
                             force: f.force,
-                            torque_body: add(cross(sub(hit.point, xb), f.force), f.torque_i),
-                            point: hit.point,
+                            torque_body: add(cross(sub(cp, xb), f.force), f.torque_i),
+                            point: cp,
                         });
                     }
                 }
