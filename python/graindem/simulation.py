@@ -91,6 +91,8 @@ class Simulation:
                 raise ValueError(f"seed = {seed!r} must be an integer")
             # Any integer is accepted; it is folded into 64 bits and recorded as given.
             _core_sim = _core.Simulation(_vec3("gravity", gravity), int(seed) % (1 << 64))
+            _core_sim.set_metadata("seed", str(int(seed)))
+            _core_sim.set_metadata("graindem_version", _core.__version__)
         self._core = _core_sim
         self._materials: dict[str, tuple[Material, int]] = {}
         self.seed = int(seed)
@@ -194,6 +196,9 @@ class Simulation:
         if duration is not None:
             if not (duration >= 0 and math.isfinite(duration)):
                 raise ValueError(f"duration = {duration} s must be >= 0")
+            if not self.dt > 0:
+                raise ValueError("run(duration=...) needs a time step: add particles first (dt defaults to "
+                                 "20 % of their Rayleigh time) or set sim.dt")
             steps = int(round(duration / self.dt))
         if int(steps) < 0:
             raise ValueError(f"steps = {steps} must be >= 0")
@@ -322,7 +327,7 @@ class Simulation:
     def load(cls, path, materials=()) -> "Simulation":
         """Restore a checkpoint; pass the Material objects to use them again by object."""
         core = _core.Simulation.load(str(Path(path)))
-        sim = cls(_core_sim=core, seed=core.seed)
+        sim = cls(_core_sim=core, seed=int(core.metadata().get("seed", core.seed)))
         names = core.material_names()
         for m in materials:
             if m.name not in names:

@@ -66,6 +66,9 @@ pub struct Simulation {
     /// Whether `bodies.force`/`torque` hold the forces of the current state (else computed
     /// before the first kick; computing twice would advance the tangential springs twice).
     forces_valid: bool,
+    /// Free-form facts the caller records with the state (seed as given, input hash, ...),
+    /// carried through checkpoints.
+    pub metadata: std::collections::BTreeMap<String, String>,
     /// ParaView frames written during `run`, if enabled.
     pub vtk: Option<VtkOutput>,
     #[serde(skip)]
@@ -94,6 +97,7 @@ impl Simulation {
             wall_contacts: Vec::new(),
             rebuild_requested: true,
             forces_valid: false,
+            metadata: Default::default(),
             vtk: None,
             pair_out: Vec::new(),
             pair_table: Vec::new(),

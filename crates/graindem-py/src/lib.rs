@@ -139,6 +139,13 @@ impl PySimulation {
         self.sim.add_wall(WallShape::Mesh(m), material).map_err(to_py)
     }
 
+    fn set_metadata(&mut self, key: String, value: String) {
+        self.sim.metadata.insert(key, value);
+    }
+    fn metadata(&self) -> std::collections::BTreeMap<String, String> {
+        self.sim.metadata.clone()
+    }
+
     fn material_names(&self) -> Vec<String> {
         self.sim.materials().iter().map(|m| m.name.clone()).collect()
     }
