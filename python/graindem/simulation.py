@@ -307,10 +307,40 @@ class Simulation:
         """(sphere pairs in contact, mean overlap in m)."""
         return self._core.contact_statistics()
 
+    def breakage_events(self):
+        """Breakages so far: a DataFrame with columns time (s), parent_id, parent_diameter (m,
+        volume-equivalent), absorbed_energy (J/kg), t10 (fraction), n_fragments, fines_mass (kg
+        leaving the domain below d_min)."""
+        import pandas as pd
+
+        cols = ["time", "parent_id", "parent_diameter", "absorbed_energy", "t10", "n_fragments", "fines_mass"]
+        return pd.DataFrame(self._core.breakage_events(), columns=cols)
+
+    @property
+    def fines_mass(self) -> float:
+        """Mass that left the domain as fines (kg)."""
+        return self._core.fines_mass
+
+    def size_distribution(self, sizes) -> np.ndarray:
+        """Cumulative mass fraction passing each size (m): bodies by their mass-equivalent
+        diameter, with the fines (all below d_min) counted as passing every size."""
+        d = np.array(self._core.diameters())
+        m = self.masses()
+        total = m.sum() + self.fines_mass
+        if total <= 0:
+            raise ValueError("size_distribution: the simulation holds no mass")
+        sizes = np.atleast_1d(np.asarray(sizes, dtype=float))
+        order = np.argsort(d)
+        cum = np.concatenate([[0.0], np.cumsum(m[order])])
+        passing = cum[np.searchsorted(d[order], sizes, side="left")]
+        return (passing + self.fines_mass) / total
+
     def fracture_energy(self, ids) -> np.ndarray:
+        """Current fracture energy (J/kg; inf when unbreakable or below d_min) of the bodies."""
         return np.array(self._core.fracture_energy([int(i) for i in np.atleast_1d(ids)]))
 
     def damage(self, ids) -> np.ndarray:
+        """Accumulated damage 1 − E/E0 of the bodies."""
         return np.array(self._core.damage([int(i) for i in np.atleast_1d(ids)]))
 
     # -- output and restart --

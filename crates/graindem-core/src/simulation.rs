@@ -8,7 +8,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::contact::{contact_force, ContactHistory, ContactKinematics, MaterialPair, PairParams};
+use crate::breakage::{self, progeny, rng, BreakageEvent};
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
 use crate::error::{check_finite_vec, check_range, SimError};
 use crate::geometry::{Wall, WallHit, WallShape};
 use crate::integrate;
@@ -36,6 +37,9 @@ pub struct WallContact {
     pub torque_body: Vec3,
     #[serde(skip)]
     pub point: Vec3,
+    /// The sphere's share of the contact's strain energy (J).
+    #[serde(skip)]
+    pub energy: f64,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -43,6 +47,9 @@ struct PairOut {
     force: Vec3,
     torque_i: Vec3,
     torque_j: Vec3,
+    /// Strain-energy shares of the two bodies (J).
+    energy_i: f64,
+    energy_j: f64,
 }
 
 #[derive(Clone, Serialize, Deserialize)]
@@ -69,12 +76,18 @@ pub struct Simulation {
     /// Free-form facts the caller records with the state (seed as given, input hash, ...),
     /// carried through checkpoints.
     pub metadata: std::collections::BTreeMap<String, String>,
+    /// Breakages so far, and the mass that left as fines (kg).
+    pub breakage_log: Vec<BreakageEvent>,
+    pub fines_mass: f64,
     /// ParaView frames written during `run`, if enabled.
     pub vtk: Option<VtkOutput>,
     #[serde(skip)]
     pair_out: Vec<PairOut>,
     #[serde(skip)]
     pair_table: Vec<Option<MaterialPair>>,
+    /// Strain energy each body holds in its contacts (J), from the last force computation.
+    #[serde(skip)]
+    absorbed: Vec<f64>,
 }
 
 impl Simulation {
@@ -98,9 +111,12 @@ impl Simulation {
             rebuild_requested: true,
             forces_valid: false,
             metadata: Default::default(),
+            breakage_log: Vec::new(),
+            fines_mass: 0.0,
             vtk: None,
             pair_out: Vec::new(),
             pair_table: Vec::new(),
+            absorbed: Vec::new(),
         })
     }
 
@@ -233,7 +249,16 @@ impl Simulation {
 
     fn push_body(&mut self, spec: BodySpec) -> u64 {
         let n_new = spec.spheres.len();
+        let (material, d) = (spec.material, spec.diameter);
         let id = self.particles.push(spec);
+        // Fracture energy drawn from the body's own stream; below d_min a body never breaks.
+        if let Some(t) = &self.materials[material as usize].breakage {
+            if d >= t.d_min {
+                let z = rng::normal(self.seed, id, rng::STREAM_FRACTURE_ENERGY, 0);
+                let last = self.particles.bodies.len() - 1;
+                self.particles.bodies.fracture_energy[last] = t.fracture_energy(d, z);
+            }
+        }
         for _ in 0..n_new {
             self.wall_contacts.push(Vec::new());
         }
@@ -423,7 +448,9 @@ impl Simulation {
         self.step += 1;
         self.compute_forces()?;
         integrate::kick(&mut self.particles.bodies, h);
-        self.check_finite()
+        self.check_finite()?;
+        self.update_breakage();
+        Ok(())
     }
 
     fn check_finite(&self) -> Result<(), SimError> {
@@ -461,8 +488,13 @@ impl Simulation {
         let grid = CellGrid::new(&b.pos, radius, self.skin);
         let mut order: Vec<usize> = (0..b.len()).collect();
         order.sort_by_key(|&i| (grid.cell_index(b.pos[i]), b.id[i]));
-        let map = self.particles.reorder(&order);
-        let mut wc = vec![Vec::new(); self.wall_contacts.len()];
+        self.apply_order(&order)
+    }
+
+    /// Keep the bodies in `order` (dropping the others) and carry the per-sphere wall contacts.
+    fn apply_order(&mut self, order: &[usize]) -> Vec<u32> {
+        let map = self.particles.reorder(order);
+        let mut wc = vec![Vec::new(); self.particles.spheres.pos.len()];
         for (old, new) in map.iter().enumerate() {
             if *new != u32::MAX {
                 wc[*new as usize] = std::mem::take(&mut self.wall_contacts[old]);
@@ -527,10 +559,13 @@ impl Simulation {
             let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
             let f = contact_force(&k, &p, h, dt);
             h.overlap = overlap;
+            let (un, ut) = strain_energy(&p, overlap, h);
             *out = PairOut {
                 force: f.force,
                 torque_i: add(cross(sub(c, xi), f.force), f.torque_i),
                 torque_j: add(cross(sub(c, xj), scale(f.force, -1.0)), f.torque_j),
+                energy_i: mp.share * (un + mp.shear_fraction.0 * ut),
+                energy_j: (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut),
             };
         });
 
@@ -590,6 +625,7 @@ impl Simulation {
                         };
                         let f = contact_force(&k, &p, &mut hist, dt);
                         hist.overlap = hit.overlap;
+                        let (un, ut) = strain_energy(&p, hit.overlap, &hist);
                         contacts.push(WallContact {
                             wall: wi as u32,
                             feature: hit.feature,
@@ -597,6 +633,7 @@ impl Simulation {
                             force: f.force,
                             torque_body: add(cross(sub(cp, xb), f.force), f.torque_i),
                             point: cp,
+                            energy: mp.share * (un + mp.shear_fraction.0 * ut),
                         });
                     }
                 }
@@ -610,6 +647,144 @@ impl Simulation {
         Ok(())
     }
 
+    /// Tavares: break bodies whose contact energy reached their fracture energy; damage those
+    /// whose stressing event has ended (energy below half its peak).
+    fn update_breakage(&mut self) {
+        let b = &mut self.particles.bodies;
+        let mut broken = Vec::new();
+        for i in 0..b.len() {
+            if !b.fracture_energy[i].is_finite() {
+                continue;
+            }
+            let t = self.materials[b.material[i] as usize].breakage.as_ref().unwrap();
+            let e_now = self.absorbed[i] / b.mass[i];
+            if e_now >= b.fracture_energy[i] {
+                broken.push((i, e_now));
+            } else if e_now > b.event_peak[i] {
+                b.event_peak[i] = e_now;
+            } else if e_now < 0.5 * b.event_peak[i] {
+                let peak = b.event_peak[i];
+                if peak >= t.e_min {
+                    let d = breakage::damage(peak / b.fracture_energy[i], t.gamma);
+                    b.fracture_energy[i] *= 1.0 - d;
+                    b.damage[i] = 1.0 - (1.0 - b.damage[i]) * (1.0 - d);
+                }
+                b.event_peak[i] = e_now;
+            }
+        }
+        if !broken.is_empty() {
+            self.break_bodies(&broken);
+        }
+    }
+
+    /// Replace each broken body by its fragments (fines leave the domain).
+    fn break_bodies(&mut self, broken: &[(usize, f64)]) {
+        struct Replacement {
+            fragments: Vec<progeny::Fragment>,
+            vel: Vec3,
+            omega: Vec3,
+            com: Vec3,
+            material: u32,
+        }
+        let mut replacements: Vec<Replacement> = Vec::new();
+        let mut taken: Vec<(Vec3, f64)> = Vec::new();
+        let mut removed = vec![false; self.particles.bodies.len()];
+        for &(i, e_abs) in broken {
+            let b = &self.particles.bodies;
+            let s = &self.particles.spheres;
+            let mat = &self.materials[b.material[i] as usize];
+            let t = mat.breakage.as_ref().unwrap();
+            let d = b.diameter[i];
+            let t10 = t.t10(d, e_abs);
+            let (masses, _) = progeny::fragment_masses(b.mass[i], d, t10, t.d_min);
+            let first = b.first[i] as usize;
+            let own: Vec<usize> = (first..first + b.count[i] as usize).collect();
+            let parent: Vec<(Vec3, f64)> = own.iter().map(|&k| (s.pos[k], s.radius[k])).collect();
+            // Spheres near the parent: its neighbour-list partners, both directions.
+            let mut near: Vec<usize> = Vec::new();
+            for &k in &own {
+                let nl = &self.nlist;
+                near.extend(nl.partner[nl.start[k] as usize..nl.start[k + 1] as usize].iter().map(|&j| j as usize));
+                near.extend(nl.rslot[nl.rstart[k] as usize..nl.rstart[k + 1] as usize].iter().map(|&q| nl.owner[q as usize] as usize));
+            }
+            let mut counter = 0u64;
+            let (seed, id) = (self.seed, b.id[i]);
+            let rand = || {
+                counter += 1;
+                rng::uniform(seed, id, rng::STREAM_PROGENY, counter)
+            };
+            let walls = &self.walls;
+            // Allowed overlap of a new fragment with anything around it: 1 % of its radius.
+            let clear = |p: Vec3, r: f64| {
+                let tol = 0.01 * r;
+                let spheres_ok = near.iter().all(|&j| norm(sub(p, s.pos[j])) >= r + s.radius[j] - tol)
+                    && taken.iter().all(|(q, rq)| norm(sub(p, *q)) >= r + rq - tol);
+                let mut hits = Vec::new();
+                let mut scratch = Vec::new();
+                let walls_ok = walls.iter().filter(|w| w.enabled).all(|w| {
+                    hits.clear();
+                    w.hits(p, r, &mut scratch, &mut hits);
+                    hits.iter().all(|h| h.overlap <= tol)
+                });
+                spheres_ok && walls_ok
+            };
+            let Some(fragments) = progeny::place(&masses, mat.density, &parent, rand, clear) else {
+                continue;
+            };
+            taken.extend(fragments.iter().map(|f| (f.center, f.contact_radius)));
+            let fines = b.mass[i] - fragments.iter().map(|f| f.mass).sum::<f64>();
+            self.fines_mass += fines;
+            self.breakage_log.push(BreakageEvent {
+                time: self.time,
+                parent_id: id,
+                parent_diameter: d,
+                absorbed_energy: e_abs,
+                t10,
+                n_fragments: fragments.len() as u32,
+                fines_mass: fines,
+            });
+            removed[i] = true;
+            replacements.push(Replacement { fragments, vel: b.vel[i], omega: b.omega[i], com: b.pos[i], material: b.material[i] });
+        }
+        if replacements.is_empty() {
+            return;
+        }
+        let keep: Vec<usize> = (0..removed.len()).filter(|&i| !removed[i]).collect();
+        let map = self.apply_order(&keep);
+        let s = &self.particles.spheres;
+        self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
+        self.pair_out.resize(self.nlist.len(), PairOut::default());
+        for r in replacements {
+            // Fragments move with the parent's rigid motion: no kinetic energy is created beyond
+            // the difference in how the parent's mass is spread among them.
+            for f in r.fragments {
+                let v = add(r.vel, cross(r.omega, sub(f.center, r.com)));
+                let inertia = 0.4 * f.mass * f.contact_radius * f.contact_radius;
+                self.push_fragment(f.center, f.contact_radius, f.mass, inertia, f.diameter, r.material, v, r.omega);
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn push_fragment(&mut self, c: Vec3, r: f64, mass: f64, inertia: f64, d: f64, material: u32, v: Vec3, w: Vec3) {
+        self.push_body(BodySpec {
+            pos: c,
+            vel: v,
+            omega: w,
+            orient: QUAT_IDENTITY,
+            mass,
+            inertia: [inertia; 3],
+            material,
+            diameter: d,
+            fracture_energy: f64::INFINITY,
+            spheres: vec![(ZERO, r)],
+        });
+        let last = self.particles.bodies.len() - 1;
+        self.particles.bodies.force[last] = scale(self.gravity, mass);
+        // Fragments join a run whose forces are otherwise valid.
+        self.forces_valid = true;
+    }
+
     /// Sum pair and wall contributions per body in a fixed order, plus gravity; wall loads too.
     fn gather_forces(&mut self) {
         let g = self.gravity;
@@ -617,26 +792,32 @@ impl Simulation {
         let po = &self.pair_out;
         let wc = &self.wall_contacts;
         let b = &mut self.particles.bodies;
-        (&mut b.force, &mut b.torque, &b.mass, &b.first, &b.count).into_par_iter().for_each(|(f, t, m, first, count)| {
+        self.absorbed.resize(b.len(), 0.0);
+        (&mut b.force, &mut b.torque, &mut self.absorbed, &b.mass, &b.first, &b.count).into_par_iter().for_each(|(f, t, u, m, first, count)| {
             let mut fs = scale(g, *m);
             let mut ts = ZERO;
+            let mut us = 0.0;
             for s in *first as usize..(*first + *count) as usize {
                 for k in nl.start[s] as usize..nl.start[s + 1] as usize {
                     fs = add(fs, po[k].force);
                     ts = add(ts, po[k].torque_i);
+                    us += po[k].energy_i;
                 }
                 for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
                     let k = nl.rslot[r] as usize;
                     fs = sub(fs, po[k].force);
                     ts = add(ts, po[k].torque_j);
+                    us += po[k].energy_j;
                 }
                 for c in &wc[s] {
                     fs = add(fs, c.force);
                     ts = add(ts, c.torque_body);
+                    us += c.energy;
                 }
             }
             *f = fs;
             *t = ts;
+            *u = us;
         });
         for w in self.walls.iter_mut() {
             w.force = ZERO;

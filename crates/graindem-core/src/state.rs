@@ -30,6 +30,8 @@ pub struct Bodies {
     /// Tavares state: current fracture energy (J/kg, infinite when unbreakable) and damage.
     pub fracture_energy: Vec<f64>,
     pub damage: Vec<f64>,
+    /// Peak specific energy (J/kg) of the stressing event in progress.
+    pub event_peak: Vec<f64>,
 }
 
 #[derive(Clone, Default, Serialize, Deserialize)]
@@ -106,6 +108,7 @@ impl ParticleState {
         b.diameter.push(s.diameter);
         b.fracture_energy.push(s.fracture_energy);
         b.damage.push(0.0);
+        b.event_peak.push(0.0);
         let bi = (b.id.len() - 1) as u32;
         for (off, r) in s.spheres {
             self.spheres.body.push(bi);
@@ -116,8 +119,8 @@ impl ParticleState {
         id
     }
 
-    /// Keep the bodies for which `keep` is true, in the order given by `order` (indices into the
-    /// current arrays). Returns the map old sphere index → new sphere index (u32::MAX if dropped).
+    /// Keep the bodies listed in `order` (indices into the current arrays), in that order.
+    /// Returns the map old sphere index → new sphere index (u32::MAX for a dropped body's).
     pub fn reorder(&mut self, order: &[usize]) -> Vec<u32> {
         let ob = std::mem::take(&mut self.bodies);
         let os = std::mem::take(&mut self.spheres);
@@ -141,6 +144,7 @@ impl ParticleState {
             nb.diameter.push(ob.diameter[i]);
             nb.fracture_energy.push(ob.fracture_energy[i]);
             nb.damage.push(ob.damage[i]);
+            nb.event_peak.push(ob.event_peak[i]);
             let f = ob.first[i] as usize;
             for s in f..f + ob.count[i] as usize {
                 sphere_map[s] = ns.body.len() as u32;

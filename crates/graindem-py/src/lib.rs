@@ -349,6 +349,18 @@ impl PySimulation {
     fn damage(&self, ids: Vec<u64>) -> PyResult<Vec<f64>> {
         ids.iter().map(|&id| Ok(self.sim.particles.bodies.damage[self.index(id)?])).collect()
     }
+    /// (time, parent_id, parent_diameter, absorbed_energy, t10, n_fragments, fines_mass) per breakage.
+    fn breakage_events(&self) -> Vec<(f64, u64, f64, f64, f64, u32, f64)> {
+        self.sim
+            .breakage_log
+            .iter()
+            .map(|e| (e.time, e.parent_id, e.parent_diameter, e.absorbed_energy, e.t10, e.n_fragments, e.fines_mass))
+            .collect()
+    }
+    #[getter]
+    fn fines_mass(&self) -> f64 {
+        self.sim.fines_mass
+    }
     fn kinetic_energy(&self) -> f64 {
         self.sim.kinetic_energy()
     }

@@ -1,4 +1,16 @@
-//! Tavares (UFRJ) breakage model: parameters attached to a breakable material.
+//! Tavares (UFRJ) breakage model: fracture energy per particle, damage accumulation and
+//! mass-conserving progeny (Tavares & King 1998; Tavares 2009; paper section 2.1).
+//!
+//! Each breakable body carries a fracture energy (J/kg), sampled once from the upper-truncated
+//! log-normal about E50(d). In contact it absorbs the elastic strain energy of its contacts
+//! (normal, plus `shear_fraction` of the tangential), its share 1/(1 + Kp/Ks) by plane-strain
+//! stiffness, summed over simultaneous contacts. That sum is watched every step: reaching the
+//! current fracture energy breaks the body at once (slow crushing breaks without unloading).
+//! A stressing event ends when the sum falls below half its peak; the peak then damages the
+//! body (Eq 5–6) unless it is below `e_min`.
+pub mod progeny;
+pub mod rng;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_range, SimError};
@@ -41,5 +53,92 @@ impl TavaresParams {
         check_range("Tavares.shear_fraction", self.shear_fraction, 0.0, 1.0, "")?;
         check_range("Tavares.kp_over_ks", self.kp_over_ks, 0.0, 1e6, "")?;
         Ok(())
+    }
+}
+
+impl TavaresParams {
+    /// Median fracture energy of a particle of diameter d (m), Eq 3:
+    /// E50(d) = E∞/(1 + Kp/Ks)·[1 + (d0/d)^φ].
+    pub fn e50(&self, d: f64) -> f64 {
+        self.e_inf / (1.0 + self.kp_over_ks) * (1.0 + (self.d0 / d).powf(self.phi))
+    }
+
+    /// Fracture energy for the standard-normal draw z: E* = E50·e^{σz}, E = Emax·E*/(Emax + E*).
+    /// With truncation the median of E is Emax·E50/(Emax + E50), below E50.
+    pub fn fracture_energy(&self, d: f64, z: f64) -> f64 {
+        let e50 = self.e50(d);
+        let e_star = e50 * (self.sigma * z).exp();
+        if self.e_max_ratio.is_infinite() {
+            e_star
+        } else {
+            let e_max = self.e_max_ratio * e50;
+            e_max * e_star / (e_max + e_star)
+        }
+    }
+
+    /// t10 (fraction) after breaking with specific energy `e` (J/kg), Eq 9: A[1 − exp(−b·e/E50)].
+    pub fn t10(&self, d: f64, e: f64) -> f64 {
+        self.a * (1.0 - (-self.b * e / self.e50(d)).exp())
+    }
+}
+
+/// Damage of one stressing event, the root D ∈ [0, 1) of D = [2γ/(2γ − 5D + 5)·x]^(2γ/5),
+/// x = absorbed/fracture energy < 1, by bisection (the right side is increasing in D and the
+/// root is unique; fixed-point iteration from 0 is slow near x → 1).
+pub fn damage(x: f64, gamma: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let p = 2.0 * gamma / 5.0;
+    let f = |d: f64| d - (2.0 * gamma / (2.0 * gamma - 5.0 * d + 5.0) * x).powf(p);
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo < 1e-15 {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// One breakage, as reported by `Simulation::breakage_events`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct BreakageEvent {
+    pub time: f64,
+    pub parent_id: u64,
+    /// Volume-equivalent diameter (m).
+    pub parent_diameter: f64,
+    /// Specific energy absorbed when it broke (J/kg).
+    pub absorbed_energy: f64,
+    /// Fraction of the parent's mass finer than a tenth of its size.
+    pub t10: f64,
+    pub n_fragments: u32,
+    /// Mass below d_min that left the domain (kg).
+    pub fines_mass: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn damage_solves_its_equation() {
+        for &g in &[1.0, 2.0, 5.0] {
+            for k in 1..10 {
+                let x = k as f64 / 10.0;
+                let d = damage(x, g);
+                let rhs = (2.0 * g / (2.0 * g - 5.0 * d + 5.0) * x).powf(2.0 * g / 5.0);
+                assert!((d - rhs).abs() < 1e-12, "γ = {g}, x = {x}");
+            }
+        }
+        assert!(damage(1.0 - 1e-9, 5.0) > 0.99);
     }
 }

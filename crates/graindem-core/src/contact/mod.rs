@@ -8,7 +8,7 @@ pub mod rolling;
 use serde::{Deserialize, Serialize};
 
 use crate::material::{Interaction, Material, RollingModel};
-use crate::math::Vec3;
+use crate::math::{norm2, Vec3};
 
 /// State a contact carries from step to step (and across neighbour-list rebuilds).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -17,9 +17,7 @@ pub struct ContactHistory {
     pub tangential: Vec3,
     /// Elastic part of the EPSD rolling torque (N m), acting on the first body.
     pub rolling: Vec3,
-    /// Work done by the normal (and shear) force on the contact during loading (J), Tavares input.
-    pub work: f64,
-    /// Overlap at the previous step, to tell loading from unloading.
+    /// Overlap at the last step (m).
     pub overlap: f64,
 }
 
@@ -62,6 +60,10 @@ pub struct MaterialPair {
     pub rolling_friction: f64,
     pub rolling_model: RollingModel,
     pub rolling_damping: f64,
+    /// Share of the contact's strain energy the first body absorbs, 1/(1 + K1/K2), K = Y/(1 − ν²).
+    pub share: f64,
+    /// Fraction of the tangential strain energy counted for each body (Tavares `shear_fraction`).
+    pub shear_fraction: (f64, f64),
 }
 
 impl MaterialPair {
@@ -75,6 +77,11 @@ impl MaterialPair {
             rolling_friction: it.rolling_friction,
             rolling_model: it.rolling_model,
             rolling_damping: it.rolling_damping,
+            share: 1.0 / (1.0 + a.plane_strain_modulus() / b.plane_strain_modulus()),
+            shear_fraction: (
+                a.breakage.as_ref().map_or(0.0, |t| t.shear_fraction),
+                b.breakage.as_ref().map_or(0.0, |t| t.shear_fraction),
+            ),
         }
     }
 }
@@ -96,6 +103,15 @@ pub struct ContactKinematics {
     pub overlap: f64,
     pub rel_vel: Vec3,
     pub rel_omega: Vec3,
+}
+
+/// Elastic strain energy stored in a contact (J): normal (8/15)E*√R*δ^2.5 and tangential ½St|ξ|².
+#[inline]
+pub fn strain_energy(p: &PairParams, overlap: f64, h: &ContactHistory) -> (f64, f64) {
+    let sqrt_rd = (p.r_star * overlap).sqrt();
+    let normal = 8.0 / 15.0 * p.e_star * sqrt_rd * overlap * overlap;
+    let tangential = 4.0 * p.g_star * sqrt_rd * norm2(h.tangential);
+    (normal, tangential)
 }
 
 /// Full contact force: Hertz–Mindlin normal and tangential parts plus rolling resistance.
