@@ -270,14 +270,24 @@ impl Simulation {
         id
     }
 
-    /// Smallest Rayleigh time over all spheres (infinite without particles).
+    /// Smallest Rayleigh time over all spheres (infinite without particles). A single-sphere
+    /// body uses its own density m/V: a fragment's mass sits in a smaller contact sphere.
     pub fn rayleigh_time(&self) -> f64 {
         let s = &self.particles.spheres;
         let b = &self.particles.bodies;
         s.radius
             .iter()
             .zip(&s.body)
-            .map(|(r, bi)| self.materials[b.material[*bi as usize] as usize].rayleigh_time(*r))
+            .map(|(&r, &bi)| {
+                let bi = bi as usize;
+                let m = &self.materials[b.material[bi] as usize];
+                let t = m.rayleigh_time(r);
+                if b.count[bi] == 1 {
+                    t * (b.mass[bi] / (4.0 / 3.0 * std::f64::consts::PI * r.powi(3) * m.density)).sqrt()
+                } else {
+                    t
+                }
+            })
             .fold(f64::INFINITY, f64::min)
     }
 
@@ -449,7 +459,12 @@ impl Simulation {
         self.compute_forces()?;
         integrate::kick(&mut self.particles.bodies, h);
         self.check_finite()?;
-        self.update_breakage();
+        if self.update_breakage() && self.dt_user && self.dt > self.rayleigh_time() {
+            return Err(SimError::Unstable(format!(
+                "breakage at step {}, time {:.6e} s made fragments whose Rayleigh time {:.4e} s is below dt = {:.4e} s: set a smaller dt (or leave it to the default, which follows the smallest fragment) or raise Tavares.d_min",
+                self.step, self.time, self.rayleigh_time(), self.dt
+            )));
+        }
         Ok(())
     }
 
@@ -648,8 +663,8 @@ impl Simulation {
     }
 
     /// Tavares: break bodies whose contact energy reached their fracture energy; damage those
-    /// whose stressing event has ended (energy below half its peak).
-    fn update_breakage(&mut self) {
+    /// whose stressing event has ended (energy below half its peak). True if any body broke.
+    fn update_breakage(&mut self) -> bool {
         let b = &mut self.particles.bodies;
         let mut broken = Vec::new();
         for i in 0..b.len() {
@@ -658,27 +673,31 @@ impl Simulation {
             }
             let t = self.materials[b.material[i] as usize].breakage.as_ref().unwrap();
             let e_now = self.absorbed[i] / b.mass[i];
-            if e_now >= b.fracture_energy[i] {
+            // event_peak ≥ 0: an event is loading or holding, with that peak; < 0: the last
+            // event has ended and the energy is still falling from −event_peak. Only rising
+            // energy can break or start an event, so unloading is never counted twice.
+            let p = b.event_peak[i];
+            let rising = if p >= 0.0 { e_now > p } else { e_now > -p };
+            if rising && e_now >= b.fracture_energy[i] {
                 broken.push((i, e_now));
-            } else if e_now > b.event_peak[i] {
+            } else if rising {
                 b.event_peak[i] = e_now;
-            } else if e_now < 0.5 * b.event_peak[i] {
-                let peak = b.event_peak[i];
-                if peak >= t.e_min {
-                    let d = breakage::damage(peak / b.fracture_energy[i], t.gamma);
+            } else if p < 0.0 {
+                b.event_peak[i] = -e_now;
+            } else if e_now < 0.5 * p {
+                if p >= t.e_min {
+                    let d = breakage::damage(p / b.fracture_energy[i], t.gamma);
                     b.fracture_energy[i] *= 1.0 - d;
                     b.damage[i] = 1.0 - (1.0 - b.damage[i]) * (1.0 - d);
                 }
-                b.event_peak[i] = e_now;
+                b.event_peak[i] = -e_now;
             }
         }
-        if !broken.is_empty() {
-            self.break_bodies(&broken);
-        }
+        !broken.is_empty() && self.break_bodies(&broken)
     }
 
-    /// Replace each broken body by its fragments (fines leave the domain).
-    fn break_bodies(&mut self, broken: &[(usize, f64)]) {
+    /// Replace each broken body by its fragments (fines leave the domain); true if any was replaced.
+    fn break_bodies(&mut self, broken: &[(usize, f64)]) -> bool {
         struct Replacement {
             fragments: Vec<progeny::Fragment>,
             vel: Vec3,
@@ -747,7 +766,7 @@ impl Simulation {
             replacements.push(Replacement { fragments, vel: b.vel[i], omega: b.omega[i], com: b.pos[i], material: b.material[i] });
         }
         if replacements.is_empty() {
-            return;
+            return false;
         }
         let keep: Vec<usize> = (0..removed.len()).filter(|&i| !removed[i]).collect();
         let map = self.apply_order(&keep);
@@ -763,6 +782,7 @@ impl Simulation {
                 self.push_fragment(f.center, f.contact_radius, f.mass, inertia, f.diameter, r.material, v, r.omega);
             }
         }
+        true
     }
 
     #[allow(clippy::too_many_arguments)]

@@ -81,15 +81,17 @@ pub fn place(
         parent_vol += r * r * r;
     }
     let frag_vol: f64 = diam.iter().map(|x| (0.5 * x).powi(3)).sum();
-    // Start near the density random sequential addition reaches (~0.35 by volume).
-    let mut s = (0.35 * parent_vol / frag_vol.max(1e-300)).cbrt().min(1.0);
-    for _attempt in 0..40 {
+    // Start above the density random sequential addition of unequal spheres reaches (~0.5 by
+    // volume) and shrink in small steps: the larger s, the less the fragments' mass is
+    // concentrated in their contact spheres (effective density 1/s³ of the material's).
+    let mut s = (0.5 * parent_vol / frag_vol.max(1e-300)).cbrt().min(1.0);
+    for _attempt in 0..80 {
         let mut placed: Vec<Fragment> = Vec::with_capacity(masses.len());
         let mut ok = true;
         for (k, &m) in masses.iter().enumerate() {
             let rc = 0.5 * s * diam[k];
             let mut found = None;
-            for _try in 0..300 {
+            for _try in 0..500 {
                 let p = [0, 1, 2].map(|a| lo[a] + rand() * (hi[a] - lo[a]));
                 let inside = parent.iter().any(|(c, r)| norm(sub(p, *c)) <= r - rc);
                 if !inside {
@@ -112,7 +114,7 @@ pub fn place(
         if ok {
             return Some(placed);
         }
-        s *= 0.85;
+        s *= 0.95;
     }
     None
 }
