@@ -49,6 +49,15 @@ def register_subcommand(name: str, register) -> None:
     SUBCOMMANDS.append((name, register))
 
 
+def _register_study(subparsers) -> None:
+    from graindem.study import add_parser   # the whole workflow, study file to report
+
+    add_parser(subparsers)
+
+
+register_subcommand("study", _register_study)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="graindem", description="DEM engine and calibration toolkit for grains")
     sub = parser.add_subparsers(dest="command", required=True)

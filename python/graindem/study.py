@@ -1,0 +1,455 @@
+"""`graindem study STUDY.toml`: lab data to calibrated, validated parameters and a report.
+
+Stages, in order (each runnable alone with --only; one whose inputs are unchanged is skipped):
+  lab          reduce the lab data (graindem calibrate on the study's lab folder)
+  doe          Box-Behnken campaign of virtual repose runs over the grain-grain parameters
+  rsm          quadratic response surface and ANOVA of the simulated angles
+  solve        the grain-grain parameters that give the measured angle
+  verify       replicate repose runs at the solution against the measured angle
+  tavares      breakage parameters: fracture energy per class, size effect, damage, t10
+  compression  virtual compression tests against the experimental figures
+  report       report.html, report.json and PNG figures
+
+Each stage writes stages/<name>.json under the output folder with the hash of its inputs (its
+config sections, the hashes of the stages it reads, quick mode, graindem version).
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from graindem.calibrate.output import to_jsonable, write_csv, write_json
+from graindem.campaign import STORE_NAME, RunSpec, RunStore, graindem_version, run_campaign
+
+__all__ = ["STAGES", "StudyContext", "load_study_file", "run_study_file", "add_parser"]
+
+
+@dataclass
+class StudyContext:
+    path: Path                      # the study TOML
+    config: dict
+    out: Path
+    quick: bool = False
+    scheduler: str | None = None
+    n_workers: int | None = None
+    runner: object = None           # runner(kind, params, seed) -> dict; default graindem.experiments
+    progress: bool = True
+    results: dict = field(default_factory=dict)    # stage -> its stored record
+
+    @property
+    def folder(self) -> Path:
+        return self.path.parent
+
+    def section(self, name: str) -> dict:
+        """A config table with the [quick] overrides of that table applied in quick mode."""
+        base = copy.deepcopy(self.config.get(name, {}))
+        if self.quick:
+            base.update(copy.deepcopy(self.config.get("quick", {}).get(name, {})))
+        return base
+
+    def value(self, section: str, key: str, kind=float, low=None, high=None):
+        """A required number from the config, checked against its allowed range."""
+        table = self.section(section)
+        if key not in table:
+            raise ValueError(f"{self.path}: [{section}] {key} is missing")
+        v = table[key]
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (kind is float or int(v) == v)
+        if not ok or (low is not None and v < low) or (high is not None and v > high):
+            raise ValueError(f"{self.path}: [{section}] {key} = {v!r}; allowed: {kind.__name__} in "
+                             f"[{low if low is not None else '-inf'}, {high if high is not None else 'inf'}]")
+        return kind(v)
+
+    @property
+    def seed(self) -> int:
+        return self.value("study", "seed", int)
+
+    def stage_result(self, name: str) -> dict:
+        if name not in self.results:
+            raise ValueError(f"stage {name!r} has not been run in {self.out}; run it first "
+                             f"(graindem study {self.path} --only {name}) or run the whole study")
+        return self.results[name]["result"]
+
+    def campaign(self, specs, label: str):
+        with RunStore(self.out / STORE_NAME) as store:
+            return run_campaign(specs, store, runner=self.runner, scheduler=self.scheduler,
+                                n_workers=self.n_workers, progress=self.progress,
+                                log_path=self.out / "campaign.log", label=label)
+
+    def experiment_config(self, kind: str, wheat_wheat: dict, breakage: dict | None = None) -> dict:
+        """The config of one virtual test: the study's [<kind>] experiment table, its materials
+        and the contact parameters (wheat-wall from the lab, wheat-wheat as given)."""
+        table = self.section(kind)
+        cfg = copy.deepcopy(table.get("experiment", {}))
+        wheat = dict(self.section("wheat"))
+        if breakage is not None:
+            wheat.update(breakage=True, tavares=breakage)
+        cfg.update(wheat=wheat, wall=self.section("wall"),
+                   contact={"wheat_wheat": wheat_wheat, "wheat_wall": self.stage_result("lab")["wheat_wall"]})
+        if self.quick:
+            cfg["quick"] = True
+        return cfg
+
+
+def load_study_file(path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"study file {path} does not exist")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+
+
+# ---------------------------------------------------------------- stages
+
+def _lab(ctx: StudyContext) -> dict:
+    from graindem.calibrate.study import run_study
+
+    lab_dir = ctx.folder / ctx.section("study").get("lab", ".")
+    table = run_study(lab_dir, ctx.out / "lab")
+    results = json.loads((ctx.out / "lab" / "results.json").read_text())
+    contact = pd.DataFrame(results["contact_parameters"])
+    overall = contact[contact.group == "overall"].set_index("parameter")
+    # the lab logs' names -> the engine's contact fields
+    names = {"restitution": "restitution", "static_friction": "friction", "rolling_friction": "rolling_friction"}
+    wheat_wall = {field_: float(overall.loc[param, "mean"]) for param, field_ in names.items()}
+    aor = results["angle_of_repose"]
+    target = ctx.section("doe").get("target", "lab")
+    return {"wheat_wall": wheat_wall, "contact_parameters": results["contact_parameters"],
+            "measured_angle": {"mean_deg": aor["mean_deg"], "sd_deg": aor["sd_deg"], "n": aor["n"],
+                               "values_deg": aor["values_deg"], "image_deg": results["repose_image"]["angle_deg"]},
+            "target_deg": float(aor["mean_deg"] if target == "lab" else target),
+            "lab_folder": str(lab_dir), "lab_inputs_sha256": results["meta"]["inputs_sha256"],
+            "reproduction": table.to_dict(orient="records"), "results_json": str(ctx.out / "lab" / "results.json")}
+
+
+def _design(ctx: StudyContext) -> tuple[pd.DataFrame, list[str], dict]:
+    from graindem.calibrate.doe import box_behnken
+
+    doe = ctx.section("doe")
+    for key in ("factors", "labels", "ranges"):
+        if not isinstance(doe.get(key), list) or len(doe[key]) != 3:
+            raise ValueError(f"{ctx.path}: [doe] {key} = {doe.get(key)!r}; allowed: a list of 3 "
+                             "(restitution, friction, rolling_friction of the wheat-wheat contact)")
+    ranges = {lab: tuple(map(float, r)) for lab, r in zip(doe["labels"], doe["ranges"])}
+    design = box_behnken(ranges, center=ctx.value("doe", "center", int, 1, 50))
+    return design, doe["labels"], ranges
+
+
+def _wheat_wheat(ctx: StudyContext, point: dict) -> dict:
+    """Factor values (by label) -> the wheat-wheat contact table."""
+    doe = ctx.section("doe")
+    return {f: float(point[lab]) for f, lab in zip(doe["factors"], doe["labels"])}
+
+
+def _doe(ctx: StudyContext) -> dict:
+    design, labels, _ = _design(ctx)
+    base = ctx.seed
+    specs = [RunSpec("repose", ctx.experiment_config("repose", _wheat_wheat(ctx, row)), base + int(row["run"]))
+             for _, row in design.iterrows()]   # one seed per run: the centre replicates differ only by packing
+    records = ctx.campaign(specs, "doe")
+    design["seed"] = [s.seed for s in specs]
+    design["run_key"] = [r.key for r in records]
+    design["status"] = [r.status for r in records]
+    design["error"] = [r.error for r in records]
+    design["angle_deg"] = [r.result["angle_deg"] if r.ok else np.nan for r in records]
+    design["angle_uncertainty_deg"] = [r.result.get("angle_uncertainty_deg", np.nan) if r.ok else np.nan
+                                       for r in records]
+    design["wall_s"] = [r.wall_s for r in records]
+    write_csv(ctx.out / "doe" / "design.csv", design)
+    return {"design": design.to_dict(orient="records"), "labels": labels, "n_failed": int((design.status != "done").sum())}
+
+
+def _surface(ctx: StudyContext):
+    from graindem.calibrate.rsm import fit_response_surface
+
+    _, labels, ranges = _design(ctx)
+    design = pd.DataFrame(ctx.stage_result("doe")["design"])
+    ok = design[design.status == "done"]
+    if len(ok) < 11:
+        raise ValueError(f"only {len(ok)} of {len(design)} design runs finished (11 are needed for a quadratic "
+                         f"surface with residual degrees of freedom); errors: {sorted(set(design.error.dropna()))}")
+    return fit_response_surface(ok, "angle_deg", labels, ranges=ranges), labels
+
+
+def equation(fit, labels) -> str:
+    """The fitted surface in actual units, as an equation."""
+    terms = [f"{fit.coefficients_actual['Intercept']:.5g}"]
+    for name, b in fit.coefficients_actual.items():
+        if name != "Intercept":
+            terms.append(f"{'-' if b < 0 else '+'} {abs(b):.5g}·{name.replace(':', '·')}")
+    return f"{fit.response} = " + " ".join(terms)
+
+
+def _rsm(ctx: StudyContext) -> dict:
+    fit, labels = _surface(ctx)
+    write_csv(ctx.out / "rsm" / "anova.csv", fit.anova.rename_axis("source"), index=True)
+    return {"equation": equation(fit, labels), "coefficients_actual": fit.coefficients_actual.to_dict(),
+            "coefficients_coded": fit.coefficients_coded.to_dict(), "anova": fit.anova.rename_axis("source"),
+            "r2": fit.r2, "adj_r2": fit.adj_r2, "pred_r2": fit.pred_r2, "ranges": fit.ranges}
+
+
+def _closest_reachable(fit, target: float) -> float:
+    """The reachable response nearest an unreachable target (the surface's extreme on that side)."""
+    from scipy import optimize
+
+    sign = 1.0 if target < fit.coefficients_coded["Intercept"] else -1.0
+    k = len(fit.factors)
+    best = min((optimize.minimize(lambda x: sign * fit._predict_coded(x), s, bounds=[(-1, 1)] * k)
+                for s in [np.zeros(k), *np.eye(k), *-np.eye(k)]), key=lambda r: r.fun)
+    return float(sign * best.fun)
+
+
+def _solve(ctx: StudyContext) -> dict:
+    from graindem.calibrate.rsm import TargetOutsideDesignError
+
+    fit, labels = _surface(ctx)
+    target = ctx.stage_result("lab")["target_deg"]
+    confidence = float(ctx.section("doe").get("confidence", 0.95))
+    try:
+        sol = fit.solve(target, confidence=confidence)
+        why = (f"the surface reaches the measured {target:.3f} deg; of the points that give it, the one "
+               f"{sol.rule} ({sol.distance_coded:.3f} coded units from the centre)")
+    except TargetOutsideDesignError as exc:
+        reachable = _closest_reachable(fit, target)
+        sol = fit.solve(reachable, confidence=confidence)
+        why = (f"{exc}. The point chosen gives the nearest reachable angle, {reachable:.3f} deg, {sol.rule}; "
+               "widen the design ranges to reach the target")
+    return {"target_deg": target, "parameters": sol.actual, "coded": sol.coded, "predicted_deg": sol.predicted,
+            "prediction_interval_deg": sol.prediction_interval, "confidence": confidence, "why": why,
+            "wheat_wheat": _wheat_wheat(ctx, sol.actual), "reachable_range_deg": sol.reachable_range}
+
+
+def _verify(ctx: StudyContext) -> dict:
+    sol = ctx.stage_result("solve")
+    n = ctx.value("verification", "replicates", int, 1, 100)
+    offset = ctx.value("verification", "seed_offset", int, 0)
+    cfg = ctx.experiment_config("repose", sol["wheat_wheat"])
+    records = ctx.campaign([RunSpec("repose", cfg, ctx.seed + offset + i) for i in range(n)], "verify")
+    angles = np.array([r.result["angle_deg"] for r in records if r.ok])
+    measured = ctx.stage_result("lab")["measured_angle"]
+    mean = float(angles.mean()) if angles.size else float("nan")
+    return {"replicates": [{"seed": r.seed, "status": r.status, "error": r.error, "run_key": r.key,
+                            "angle_deg": r.result["angle_deg"] if r.ok else None} for r in records],
+            "mean_deg": mean, "sd_deg": float(angles.std(ddof=1)) if angles.size > 1 else float("nan"),
+            "measured_deg": measured["mean_deg"], "measured_sd_deg": measured["sd_deg"],
+            "relative_error_percent": 100.0 * abs(mean - measured["mean_deg"]) / measured["mean_deg"],
+            "predicted_deg": sol["predicted_deg"], "prediction_interval_deg": sol["prediction_interval_deg"]}
+
+
+def _tavares(ctx: StudyContext) -> dict:
+    import warnings
+
+    from graindem.calibrate.fracture import IllConditionedWarning, fit_size_effect
+
+    lab = json.loads(Path(ctx.stage_result("lab")["results_json"]).read_text())
+    comp = lab["compression"]
+    classes = pd.DataFrame(comp["lognormal_fits"])
+    # refit only to catch the conditioning warnings the calibration silences for these synthetic classes
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IllConditionedWarning)
+        size = fit_size_effect(classes["centre_mm"].to_numpy() * 1e-3, classes["e50"].to_numpy())
+    t10 = ctx.section("tavares")
+    sigma = float(np.average(classes["sigma"], weights=comp["class_weights"]))
+    params = {"e_inf": f"{size.e_inf} J/kg", "d0": f"{size.d0} m", "phi": size.phi, "sigma": sigma,
+              "gamma": lab["damage"]["gamma"], "a": float(t10.get("a", 0.5)), "b": float(t10.get("b", 0.1808))}
+    return {"classes": classes, "class_weights": comp["class_weights"], "weighted_e50": comp["weighted_e50"],
+            "size_effect": {"e_inf_J_per_kg": size.e_inf, "d0_m": size.d0, "phi": size.phi, "r2": size.r2,
+                            "stderr": size.stderr, "condition_number": size.condition_number,
+                            "warnings": [str(w.message) for w in caught] + list(size.warnings)},
+            "damage": {"gamma": lab["damage"]["gamma"], "rmse": lab["damage"]["rmse"]},
+            "t10": {"a": params["a"], "b": params["b"], "source": t10.get("t10_source", "")},
+            "engine_parameters": params}
+
+
+def _experimental_curve(ctx: StudyContext) -> pd.DataFrame:
+    """The lab curve of the grain named in [compression] experimental_grain (mm, N)."""
+    grains = pd.read_csv(ctx.out / "lab" / "synthetic" / "compression_grains.csv")
+    name = ctx.section("compression").get("experimental_grain", "median")
+    if name == "median":
+        order = grains["fracture_work"].sort_values().index
+        name = grains.loc[order[len(order) // 2], "grain"]
+    if name not in set(grains["grain"]):
+        raise ValueError(f"{ctx.path}: [compression] experimental_grain = {name!r}; allowed: 'median' or one of "
+                         f"{', '.join(grains['grain'][:5])}, ...")
+    from graindem.calibrate.study import load_study
+    from graindem.lab import compression
+
+    lab = load_study(ctx.stage_result("lab")["lab_folder"])
+    curves = compression.read_table(lab.path("synthetic", "compression_curves"), compression.CURVE_COLUMNS)
+    c = curves[curves.grain == name]
+    g = grains[grains.grain == name].iloc[0]
+    upto = c["displacement"] <= g["fracture_displacement"]
+    return pd.DataFrame({"grain": name, "displacement_mm": c.loc[upto, "displacement"] * 1e3,
+                         "force_N": c.loc[upto, "force"]})
+
+
+def curve_agreement(sim_mm, sim_n, exp_mm, exp_n) -> dict:
+    """RMSE and R² of a simulated force curve against an experimental one, on the experiment's
+    displacements inside the range both cover."""
+    sim_mm, sim_n = np.asarray(sim_mm, float), np.asarray(sim_n, float)
+    exp_mm, exp_n = np.asarray(exp_mm, float), np.asarray(exp_n, float)
+    inside = (exp_mm >= sim_mm.min()) & (exp_mm <= sim_mm.max())
+    if inside.sum() < 3:
+        return {"rmse_N": None, "r2": None, "n_points": int(inside.sum())}
+    pred = np.interp(exp_mm[inside], sim_mm, sim_n)
+    y = exp_n[inside]
+    rmse = float(np.sqrt(np.mean((pred - y) ** 2)))
+    r2 = float(1.0 - np.sum((y - pred) ** 2) / np.sum((y - y.mean()) ** 2))
+    return {"rmse_N": rmse, "r2": r2, "n_points": int(inside.sum())}
+
+
+def _compression(ctx: StudyContext) -> dict:
+    from graindem.calibrate.study import load_study
+
+    n = ctx.value("compression", "replicates", int, 1, 100)
+    breakage = ctx.stage_result("tavares")["engine_parameters"]
+    cfg = ctx.experiment_config("compression", ctx.stage_result("solve")["wheat_wheat"], breakage)
+    records = ctx.campaign([RunSpec("compression", cfg, ctx.seed + i) for i in range(n)], "compression")
+    ok = [r for r in records if r.ok]
+    published = load_study(ctx.stage_result("lab")["lab_folder"]).published["compression"]
+    exp = _experimental_curve(ctx)
+    runs = []
+    for r in records:
+        row = {"seed": r.seed, "status": r.status, "error": r.error, "run_key": r.key}
+        if r.ok:
+            curve = np.asarray(r.result["curve"], dtype=float).reshape(-1, 2)
+            row.update({k: r.result[k] for k in ("peak_force_N", "fracture_energy_mJ", "fracture_displacement_mm")},
+                       curve=curve, **curve_agreement(curve[:, 0], curve[:, 1], exp.displacement_mm, exp.force_N))
+        runs.append(row)
+    summary = {}
+    for key, ref in (("peak_force_N", "experimental_peak_force_N"),
+                     ("fracture_energy_mJ", "experimental_fracture_energy_mJ")):
+        values = np.array([r.result[key] for r in ok], dtype=float)
+        mean = float(values.mean()) if values.size else float("nan")
+        summary[key] = {"simulated_mean": mean, "simulated_sd": float(values.std(ddof=1)) if values.size > 1 else None,
+                        "experimental": published[ref],
+                        "relative_error_percent": 100.0 * abs(mean - published[ref]) / published[ref]}
+    return {"runs": runs, "summary": summary, "experimental_curve": exp.to_dict(orient="list")}
+
+
+def _report(ctx: StudyContext) -> dict:
+    from graindem.report import write_report
+
+    return write_report(ctx)
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    run: object
+    needs: tuple[str, ...]          # stages whose results it reads
+    sections: tuple[str, ...]       # config tables it reads
+    campaign: bool = False          # runs simulations: the runner and run store matter
+
+
+STAGES = (
+    Stage("lab", _lab, (), ("study", "doe")),
+    Stage("doe", _doe, ("lab",), ("study", "doe", "repose", "wheat", "wall"), campaign=True),
+    Stage("rsm", _rsm, ("doe",), ("doe",)),
+    Stage("solve", _solve, ("lab", "doe"), ("doe",)),
+    Stage("verify", _verify, ("lab", "solve"), ("study", "verification", "repose", "wheat", "wall"), campaign=True),
+    Stage("tavares", _tavares, ("lab",), ("tavares",)),
+    Stage("compression", _compression, ("lab", "solve", "tavares"),
+          ("study", "compression", "wheat", "wall"), campaign=True),
+    Stage("report", _report, ("lab", "doe", "rsm", "solve", "verify", "tavares", "compression"), ("study",)),
+)
+STAGE_NAMES = tuple(s.name for s in STAGES)
+
+
+def _stage_file(ctx: StudyContext, name: str) -> Path:
+    return ctx.out / "stages" / f"{name}.json"
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(to_jsonable(obj), sort_keys=True, allow_nan=False).encode()).hexdigest()
+
+
+def _inputs_hash(ctx: StudyContext, stage: Stage) -> str:
+    inputs = {"stage": stage.name, "version": graindem_version(), "quick": ctx.quick,
+              "sections": {s: ctx.section(s) for s in stage.sections},
+              "upstream": {n: ctx.results[n]["output_hash"] for n in stage.needs if n in ctx.results}}
+    if stage.name == "lab":
+        from graindem.calibrate.study import _inputs_hash as lab_files_hash, load_study
+
+        inputs["lab_files"] = lab_files_hash(load_study(ctx.folder / ctx.section("study").get("lab", ".")))
+    if stage.campaign and ctx.runner is not None:
+        inputs["runner"] = f"{ctx.runner.__module__}.{ctx.runner.__qualname__}"
+    return _digest(inputs)
+
+
+def _load_records(ctx: StudyContext) -> None:
+    for name in STAGE_NAMES:
+        path = _stage_file(ctx, name)
+        if path.is_file():
+            ctx.results[name] = json.loads(path.read_text())
+
+
+def run_study_file(path, only: str | None = None, quick: bool = False, out=None, scheduler: str | None = None,
+                   n_workers: int | None = None, runner=None, progress: bool = True, log=print) -> dict:
+    """Run the study (or the stage `only`); returns {stage: "ran" | "unchanged"}."""
+    path = Path(path)
+    config = load_study_file(path)
+    if only is not None and only not in STAGE_NAMES:
+        raise ValueError(f"--only {only!r}; allowed: {', '.join(STAGE_NAMES)}")
+    default_out = config.get("study", {}).get("out", "out/study") + ("-quick" if quick else "")
+    ctx = StudyContext(path, config, Path(out) if out is not None else path.parent / default_out, quick, scheduler,
+                       n_workers, runner, progress)
+    _load_records(ctx)
+    status = {}
+    for stage in STAGES:
+        if only is not None and stage.name != only:
+            continue
+        for need in stage.needs:
+            ctx.stage_result(need)   # refuses to run on missing upstream results
+        digest = _inputs_hash(ctx, stage)
+        old = ctx.results.get(stage.name)
+        if old is not None and old["inputs_hash"] == digest:
+            status[stage.name] = "unchanged"
+            log(f"{stage.name}: inputs unchanged, not rerun")
+            continue
+        log(f"{stage.name}: running")
+        start = time.perf_counter()
+        result = to_jsonable(stage.run(ctx))
+        record = {"stage": stage.name, "inputs_hash": digest, "output_hash": _digest(result),
+                  "graindem_version": graindem_version(), "quick": quick, "seed": ctx.seed,
+                  "wall_s": time.perf_counter() - start, "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                  "result": result}
+        write_json(_stage_file(ctx, stage.name), record)
+        ctx.results[stage.name] = record
+        status[stage.name] = "ran"
+        log(f"{stage.name}: done in {record['wall_s']:.1f} s")
+    return status
+
+
+# ---------------------------------------------------------------- command line
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "study", help="run a calibration study: lab data, DOE campaign, fits, validation, report",
+        description="Run the stages of a study file in order (" + ", ".join(STAGE_NAMES) + "); a stage whose "
+                    "inputs have not changed is not rerun, and finished simulation runs are never repeated.")
+    p.add_argument("study", type=Path, help="study file, e.g. examples/zhoumai22/study.toml")
+    p.add_argument("--only", choices=STAGE_NAMES, default=None, help="run this stage alone")
+    p.add_argument("--quick", action="store_true", help="fewer, smaller runs (minutes on 2 cores); every stage")
+    p.add_argument("--scheduler", default=None, help="dask scheduler address, e.g. tcp://host:8786 "
+                                                      "(default: a local cluster on this machine's cores)")
+    p.add_argument("--workers", type=int, default=None, help="local cluster worker processes (default: cores)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: [study] out, -quick in quick mode)")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    t0 = time.perf_counter()
+    run_study_file(args.study, only=args.only, quick=args.quick, out=args.out, scheduler=args.scheduler,
+                   n_workers=args.workers)
+    print(f"study finished in {time.perf_counter() - t0:.0f} s")
+    return 0
