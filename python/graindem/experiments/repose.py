@@ -1,0 +1,253 @@
+"""Angle of repose, the paper's two-box discharge (section 2.5.2).
+
+Geometry (x along the boxes, y across, z up): the upper box [0, Lu] × [0, D] has a floor with
+a discharge slot [Lu − S, Lu] at its right end, closed by a baffle; the lower box [Lu − Ll, Lu]
+sits under it, right walls aligned. Grains start on a loose lattice in the upper box (spacing
+1.15 × the grain's bounding diameter, so no two overlap whatever their random orientation),
+fall and settle until the kinetic energy is below ½·M·v_rest²; the baffle then slides out
+along +y at the set speed and is removed once clear; the grains flow until the kinetic energy
+is below the same threshold. Two piles remain: the slope left in the upper box (falling to the
+slot) and the heap in the lower box (against its right wall).
+
+Angle of each pile: its free surface is the height of the highest grain centre in bins one
+grain length wide (empty bins at floor level); a straight line is fitted to the bins between
+15 % and 85 % of the surface's relief, leaving out the rounded crest and the toe. A pile with a
+relief under two grain thicknesses is flat and fitted over all bins. The uncertainty is the
+line fit's standard error (surface roughness is correlated, so it is optimistic), combined
+over the piles as √(Σ SE²)/n; replicates with other seeds give the packing spread.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+import graindem as gd
+from graindem.experiments.config import Field, known_sections, quick_scale, read_section
+from graindem.experiments.grains import GrainFactory, random_orientations
+from graindem.experiments.physics import SECTIONS, read_physics
+from graindem.experiments.running import read_output, rectangle, run_until, setup_output
+
+__all__ = ["FIELDS", "run", "pile_angle"]
+
+FIELDS = {
+    "mass": Field(dimension="mass", unit="g", min=1e-5, max=10.0, min_exclusive=True, default=0.05),
+    "upper_length": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.10),
+    "lower_length": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.10),
+    "depth": Field(dimension="length", unit="mm", min=2e-3, max=2.0, default=0.025),
+    "upper_height": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.06),
+    "lower_height": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.05),
+    "opening": Field(dimension="length", unit="mm", min=1e-3, max=2.0, default=0.025),
+    "baffle_speed": Field(dimension="speed", unit="m/s", min=1e-3, max=100.0, default=1.0),
+    "rest_speed": Field(dimension="speed", unit="mm/s", min=1e-6, max=10.0, default=5e-3,
+                        help="at rest when kinetic energy < ½ M v², v this speed"),
+    "max_settle_time": Field(dimension="time", unit="s", min=1e-3, max=1e3, default=1.5),
+    "max_flow_time": Field(dimension="time", unit="s", min=1e-3, max=1e3, default=4.0),
+    "min_flow_time": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.1),
+    "check_interval": Field(dimension="time", unit="ms", min=1e-5, max=1.0, default=5e-3),
+}
+QUICK_DEFAULT = 0.2   # quick: 20 % of the mass, box lengths × √0.2 (fill height and pile shape alike)
+
+
+def _read(config: dict) -> dict:
+    known_sections(config, SECTIONS | {"repose", "grains", "output"})
+    p = read_section(config, "repose", FIELDS)
+    s = quick_scale(config, QUICK_DEFAULT)
+    p["mass"] *= s
+    p["upper_length"] *= math.sqrt(s)
+    p["lower_length"] *= math.sqrt(s)
+    p["quick_scale"] = s
+    if p["opening"] >= p["upper_length"]:
+        raise ValueError(f"repose.opening = {p['opening'] * 1e3:g} mm must be shorter than repose.upper_length "
+                         f"({p['upper_length'] * 1e3:g} mm after quick scaling)")
+    if p["lower_length"] < p["opening"]:
+        raise ValueError("repose.lower_length must be at least repose.opening (the slot lies over the lower box)")
+    return p
+
+
+def _fill(sim, factory, rng, p, material, floor_z):
+    """Lattice of grains over the upper floor until the mass is reached; returns ids, top z."""
+    grains, mass = [], 0.0
+    while mass < p["mass"]:
+        g = factory.next(rng)
+        grains.append(g)
+        mass += g.volume * material.density
+    spacing = 1.15 * 2.0 * max(g.radius for g in grains)
+    nx = int((p["upper_length"] - spacing) // spacing) + 1
+    ny = int((p["depth"] - spacing) // spacing) + 1
+    if nx < 1 or ny < 1:
+        raise ValueError(f"repose: the upper box ({p['upper_length'] * 1e3:g} × {p['depth'] * 1e3:g} mm) is "
+                         f"narrower than one grain slot ({spacing * 1e3:.2g} mm)")
+    x0 = 0.5 * (p["upper_length"] - (nx - 1) * spacing)
+    y0 = 0.5 * (p["depth"] - (ny - 1) * spacing)
+    q = random_orientations(rng, len(grains))
+    ids = []
+    for k, g in enumerate(grains):
+        layer, cell = divmod(k, nx * ny)
+        j, i = divmod(cell, nx)
+        # jitter inside the cell breaks the lattice symmetry (spheres would stack in columns)
+        jitter = (rng.random(3) - 0.5) * (spacing - 2.0 * g.radius) * 0.9
+        centre = (x0 + i * spacing + jitter[0], y0 + j * spacing + jitter[1],
+                  floor_z + 0.5 * spacing + layer * spacing + jitter[2])
+        ids.append(g.add(sim, centre, material, tuple(q[k])))
+    top = floor_z + (len(grains) // (nx * ny) + 1) * spacing
+    return np.array(ids), top, 2.0 * max(g.radius for g in grains), 2.0 * max(g.half_thickness for g in grains)
+
+
+def pile_angle(x, z, lo, hi, floor, bin_width, thickness) -> dict:
+    """Angle (deg) of the free surface of grains with centres (x, z) over [lo, hi] (module doc)."""
+    edges = np.arange(lo, hi + 1e-12, bin_width)
+    if edges.size < 4:
+        edges = np.linspace(lo, hi, 4)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    height = np.full(centres.size, floor)
+    idx = np.digitize(x, edges) - 1
+    for b in range(centres.size):
+        sel = idx == b
+        if sel.any():
+            height[b] = max(floor, float(z[sel].max()))
+    relief = height.max() - height.min()
+    if relief < 2.0 * thickness:
+        use = np.ones(centres.size, dtype=bool)
+    else:
+        low, high = height.min() + 0.15 * relief, height.min() + 0.85 * relief
+        use = (height >= low) & (height <= high)
+        if use.sum() < 3:
+            use = np.ones(centres.size, dtype=bool)
+    fit = stats.linregress(centres[use], height[use])
+    slope = 0.0 if not np.isfinite(fit.slope) else fit.slope
+    se = 0.0 if not np.isfinite(fit.stderr) else fit.stderr
+    return {"angle_deg": math.degrees(math.atan(abs(slope))), "stderr_deg": math.degrees(se / (1.0 + slope**2)),
+            "slope": slope, "intercept": fit.intercept, "bins_x": centres, "bins_z": height, "used": use}
+
+
+def _figure(p, x, z, r, piles, floor_z):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lu, ll, s = p["upper_length"], p["lower_length"], p["opening"]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.scatter(x * 1e3, z * 1e3, s=(r * 1e3) ** 2 * 6, c="tan", edgecolors="k", linewidths=0.2)
+    k = 1e3
+    ax.plot([0, 0, lu - s], [floor_z * k + p["upper_height"] * k, floor_z * k, floor_z * k], "k-")
+    ax.plot([lu, lu], [0, floor_z * k + p["upper_height"] * k], "k-")
+    ax.plot([lu - ll, lu - ll, lu], [p["lower_height"] * k, 0, 0], "k-")
+    for name, pile in piles.items():
+        xs = pile["bins_x"][pile["used"]]
+        ax.plot(pile["bins_x"] * k, pile["bins_z"] * k, ".", color="0.4", ms=3)
+        ax.plot(xs * k, (pile["intercept"] + pile["slope"] * xs) * k, "r-", lw=2)
+        ax.annotate(f"{name}: {pile['angle_deg']:.1f}°", (xs.mean() * k, (pile["bins_z"].max()) * k + 3), color="r")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("z (mm)")
+    ax.set_title("angle of repose: side view, grain centres, fitted free surfaces")
+    return fig
+
+
+def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
+    p = _read(config)
+    physics = read_physics(config)
+    factory = GrainFactory(config)
+    output = read_output(config)
+    if folder is not None:
+        folder.record_parameters({"repose": p, "grains": factory.cfg, "output": output,
+                                  "wheat": physics.wheat, "wall": physics.wall,
+                                  "wheat_wheat": physics.wheat_wheat, "wheat_wall": physics.wheat_wall})
+    rng = np.random.default_rng(seed)
+    sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=seed)
+    physics.apply(sim)
+    wall = physics.wall
+    lu, ll, depth, s = p["upper_length"], p["lower_length"], p["depth"], p["opening"]
+    floor_z = p["lower_height"]
+    ids, fill_top, grain_length, grain_thickness = _fill(sim, factory, rng, p, physics.wheat, floor_z)
+    created = float(sim.masses().sum())
+    upper_top = max(floor_z + p["upper_height"], fill_top)
+    sim.add_box((0.0, 0.0, floor_z), (lu, depth, upper_top), wall, open_faces=("-z", "+z"))
+    rectangle(sim, (0.0, 0.0, floor_z), (lu - s, 0.0, 0.0), (0.0, depth, 0.0), wall)
+    margin = grain_length
+    baffle = rectangle(sim, (lu - s - margin, 0.0, floor_z), (s + 2 * margin, 0.0, 0.0), (0.0, depth, 0.0), wall)
+    sim.add_box((lu - ll, 0.0, 0.0), (lu, depth, p["lower_height"]), wall, open_faces=("+z",))
+    # catches grains that leave the boxes, so they are counted instead of falling forever
+    sim.add_plane((0.0, 0.0, -0.05), (0.0, 0.0, 1.0), wall)
+    setup_output(sim, output, folder)
+
+    series = {"time_s": [], "kinetic_energy_J": [], "phase": []}
+    phase = ["settle"]
+
+    def sample(s_):
+        series["time_s"].append(s_.time)
+        series["kinetic_energy_J"].append(s_.kinetic_energy())
+        series["phase"].append(phase[0])
+
+    def save_series():
+        if folder is not None:
+            folder.write_csv("timeseries.csv", series)
+
+    if folder is not None:
+        folder.on_interrupt.append(save_series)
+    rest_ke = 0.5 * created * p["rest_speed"] ** 2
+    fall = math.sqrt(2.0 * (fill_top - floor_z) / 9.81)
+    run_until(sim, fall, p["check_interval"], sample=sample, progress=progress)
+    settled = run_until(sim, p["max_settle_time"], p["check_interval"], sample=sample, progress=progress,
+                        stop=lambda s_: s_.kinetic_energy() < rest_ke)
+    phase[0] = "baffle"
+    t_open = sim.time
+    baffle.velocity = (0.0, p["baffle_speed"], 0.0)
+    run_until(sim, (depth + margin) / p["baffle_speed"], p["check_interval"], sample=sample, progress=progress)
+    baffle.remove()
+    phase[0] = "flow"
+    run_until(sim, p["min_flow_time"], p["check_interval"], sample=sample, progress=progress)
+    at_rest = run_until(sim, p["max_flow_time"], p["check_interval"], sample=sample, progress=progress,
+                        stop=lambda s_: s_.kinetic_energy() < rest_ke)
+    save_series()
+
+    pos, m, r = sim.positions(), sim.masses(), sim.radii()
+    x, y, z = pos.T
+    inside_y = (y >= 0) & (y <= depth)
+    upper = inside_y & (x >= 0) & (x <= lu) & (z >= floor_z)
+    lower = inside_y & (x >= lu - ll) & (x <= lu) & (z >= 0) & (z < floor_z)
+    outside = ~(upper | lower)
+    fines = sim.fines_mass
+    balance = float(m[upper].sum() + m[lower].sum() + m[outside].sum() + fines - created)
+    if abs(balance) > 1e-9 * created:
+        raise gd.SimulationError(f"repose: mass not conserved: {balance:.3e} kg of {created:.3e} kg unaccounted")
+    base = 0.5 * grain_thickness
+    piles = {
+        "upper": pile_angle(x[upper], z[upper], 0.0, lu - s, floor_z + base, grain_length, grain_thickness),
+        "lower": pile_angle(x[lower], z[lower], lu - ll, lu, base, grain_length, grain_thickness),
+    }
+    angles = [piles[k]["angle_deg"] for k in ("upper", "lower")]
+    result = {
+        "angle_deg": float(np.mean(angles)),
+        "angles_deg": angles,
+        "piles": ["upper", "lower"],
+        "angle_uncertainty_deg": float(math.sqrt(sum(pl["stderr_deg"] ** 2 for pl in piles.values())) / len(piles)),
+        "angle_spread_deg": float(np.ptp(angles) / 2.0),
+        "mass_created_kg": created,
+        "mass_upper_kg": float(m[upper].sum()),
+        "mass_lower_kg": float(m[lower].sum()),
+        "mass_outside_kg": float(m[outside].sum()),
+        "fines_mass_kg": float(fines),
+        "mass_balance_kg": balance,
+        "time_to_rest_s": float(sim.time - t_open),
+        "settled_before_opening": bool(settled),
+        "at_rest": bool(at_rest),
+        "n_grains": int(len(ids)),
+        "n_bodies_end": int(sim.count),
+        "simulated_time_s": float(sim.time),
+        "time_step_s": float(sim.dt),
+        "quick_scale": p["quick_scale"],
+        "seed": int(seed),
+        "grain_fit": factory.fit_summary(),
+    }
+    if folder is not None:
+        folder.write_figure("side_view.png", _figure(p, x, z, r, piles, floor_z))
+        folder.write_csv("surface_profiles.csv", {
+            "pile": sum(([k] * len(pl["bins_x"]) for k, pl in piles.items()), []),
+            "x_m": np.concatenate([pl["bins_x"] for pl in piles.values()]),
+            "surface_z_m": np.concatenate([pl["bins_z"] for pl in piles.values()]),
+            "in_fit": np.concatenate([pl["used"] for pl in piles.values()])})
+    return result

@@ -1,0 +1,58 @@
+"""Pieces every experiment shares: the [output] section, running until a condition, walls as meshes."""
+from __future__ import annotations
+
+import numpy as np
+
+import graindem as gd
+from graindem.experiments.config import Field, read_section
+from graindem.progress import Progress
+
+__all__ = ["OUTPUT_FIELDS", "read_output", "run_until", "rectangle"]
+
+OUTPUT_FIELDS = {
+    "vtk_interval": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.0,
+                          help="simulated time between ParaView frames (0: none)"),
+    "threads": Field(kind="integer", min=0, max=1024, default=0, help="0: all cores; results do not depend on it"),
+}
+
+
+def read_output(config: dict) -> dict:
+    return read_section(config, "output", OUTPUT_FIELDS)
+
+
+def setup_output(sim: gd.Simulation, output: dict, folder) -> None:
+    """Threads, and VTU/PVD frames into the run folder when asked for (needs sim.dt set)."""
+    sim.threads = output["threads"]
+    if folder is not None and output["vtk_interval"] > 0:
+        sim.write_vtk(folder.vtk_dir(), every=max(1, int(round(output["vtk_interval"] / sim.dt))))
+
+
+def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, sample=None,
+              progress: bool = False, label: str = "run") -> bool:
+    """Run for up to `duration` s; every `interval` s call sample(sim), then stop(sim).
+
+    Runs in chunks of `interval` rather than through run(callback=...): the engine refuses to be
+    read (positions, time, ...) from inside its own callback. Returns True when stop() ended it."""
+    every = max(1, int(round(interval / sim.dt)))
+    total = max(1, int(round(duration / sim.dt)))
+    bar = Progress(total, label) if progress else None
+    done = 0
+    try:
+        while done < total:
+            done += sim.run(steps=min(every, total - done))
+            if bar is not None:
+                bar.update(done, f"t = {sim.time:.4g} s, kinetic energy {sim.kinetic_energy():.3g} J")
+            if sample is not None:
+                sample(sim)
+            if stop is not None and stop(sim):
+                return True
+    finally:
+        if bar is not None:
+            bar.close()
+    return False
+
+
+def rectangle(sim: gd.Simulation, corner, edge_a, edge_b, material: gd.Material) -> gd.Wall:
+    """A flat rectangular mesh wall spanned by two edge vectors from a corner (m)."""
+    c, a, b = (np.asarray(v, dtype=float) for v in (corner, edge_a, edge_b))
+    return sim.add_mesh([c, c + a, c + a + b, c + b], [(0, 1, 2), (0, 2, 3)], material)
