@@ -16,12 +16,14 @@ Run from the repository root, after `pip install -e .`:
     python benches/settle_bed.py                  # N = 10 000 and 50 000
     python benches/settle_bed.py --n 10000 --steps 2000
     python benches/settle_bed.py --quick          # small N, a smoke run of a few seconds
+    python benches/settle_bed.py --repeat 3       # best of 3 alternating timings (noisy machines)
 
 Throughput is particle-steps per second: N x timed steps / wall time of `sim.run`.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -64,7 +66,11 @@ def settled_bed(n: int, seed: int, max_steps: int, ke_threshold: float, resettle
     """A settled bed, from the cache if present; returns it and a note on where it came from."""
     path = CACHE / f"settled_n{n}_seed{seed}_v{gd.__version__}.ckpt"
     if path.exists() and not resettle:
-        return gd.Simulation.load(path, materials=[WHEAT]), f"loaded {path.name}"
+        try:
+            return gd.Simulation.load(path, materials=[WHEAT]), f"loaded {path.name}"
+        except OSError as e:
+            # A checkpoint written by an older build of the same version: settle afresh.
+            print(f"  cache not readable ({e}); settling again", flush=True)
     sim = build_bed(n, seed)
     sim.threads = 0
     m = sim.masses()[0]
@@ -101,6 +107,7 @@ def main(argv=None) -> None:
     ap.add_argument("--warmup", type=int, default=100, help="untimed steps before timing")
     ap.add_argument("--settle-steps", type=int, default=200_000, help="most steps allowed for settling")
     ap.add_argument("--ke-threshold", type=float, default=1e-3, help="settled when KE/N < this x m g R")
+    ap.add_argument("--repeat", type=int, default=1, help="timings per thread count, alternating; the best is kept")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--resettle", action="store_true", help="ignore the cached settled bed")
     ap.add_argument("--quick", action="store_true", help="smoke run: N = 500, 200 steps")
@@ -115,16 +122,20 @@ def main(argv=None) -> None:
         ckpt = CACHE / f"timing_n{n}.ckpt"
         base.save(ckpt)
         pairs, mean_overlap = base.contact_statistics()
-        rates, ends = {}, {}
-        # Each thread count starts from the same saved state, so both time the same work.
-        for threads in (1, 2):
-            rates[threads], ends[threads] = timed(gd.Simulation.load(ckpt, materials=[WHEAT]), threads, a.steps, a.warmup)
+        rates, ends = {1: 0.0, 2: 0.0}, {}
+        # Each timing starts from the same saved state, so all time the same work; alternating
+        # the thread counts and keeping the best damps the noise of a shared machine.
+        for _ in range(max(1, a.repeat)):
+            for threads in (1, 2):
+                rate, ends[threads] = timed(gd.Simulation.load(ckpt, materials=[WHEAT]), threads, a.steps, a.warmup)
+                rates[threads] = max(rates[threads], rate)
         ckpt.unlink()
         same = bool(np.array_equal(ends[1], ends[2]))
         for threads in (1, 2):
             rows.append((n, threads, rates[threads], rates[2] / rates[1], 2.0 * pairs / n, mean_overlap, same))
 
     print()
+    print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end")
     print(f"dt = {base.dt:.4e} s (0.2 x Rayleigh), skin = {SKIN * 1e3:.1f} mm, {a.steps} timed steps")
     print(f"{'N':>7} {'threads':>7} {'particle-steps/s':>17} {'2T/1T':>6} {'contacts/sphere':>15} {'mean overlap':>13} {'1T == 2T':>8}")
     for n, threads, rate, ratio, coord, ov, same in rows:

@@ -129,21 +129,17 @@ def test_excessive_overlap_stops_the_run_naming_step_time_and_body():
         sim.run(steps=1)
 
 
-@pytest.mark.xfail(reason="Simulation.run(duration=) divides by dt, which is 0 before any particle is added "
-                          "(python/graindem/simulation.py, run): ZeroDivisionError instead of a message",
-                   raises=ZeroDivisionError, strict=True)
 def test_run_duration_without_particles_gives_a_clear_error():
+    # dt is 0 until a particle is added: run(duration=) once divided by it (ZeroDivisionError).
     sim = gd.Simulation()
     sim.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material=IRON)
-    with pytest.raises(ValueError, match="dt"):
+    with pytest.raises(ValueError, match="needs a time step.*sim.dt"):
         sim.run(duration=0.1)
 
 
-@pytest.mark.xfail(reason="the interaction check (graindem-core simulation.rs, check_ready) asks for a same-material "
-                          "pair whenever there are two bodies in all, even with a single body of that material",
-                   raises=ValueError, strict=True)
 def test_no_self_interaction_needed_for_a_material_with_one_body():
-    # One wheat sphere hitting one iron sphere (Chung & Ooi test 8 set-up): only wheat-iron can occur.
+    # One wheat sphere hitting one iron sphere (Chung & Ooi test 8 set-up): only wheat-iron can
+    # occur. The check once asked for wheat-wheat as soon as there were two bodies in all.
     sim = gd.Simulation(gravity=(0, 0, 0))
     sim.set_interaction(WHEAT, IRON, restitution=0.5, friction=0.3)
     sim.add_sphere(center=(0, 0, 0.01), radius=R, material=WHEAT, velocity=(0, 0, -1))
@@ -292,14 +288,13 @@ def test_results_do_not_depend_on_thread_count():
         assert (getattr(one, name)() == getattr(two, name)()).all(), name
 
 
-@pytest.mark.xfail(reason="Simulation.load (python/graindem/simulation.py) takes the seed from the core, where "
-                          "__init__ folded it into 64 bits: a negative or huge seed comes back changed",
-                   raises=AssertionError, strict=True)
-def test_checkpoint_keeps_the_seed_as_given(tmp_path):
-    sim = gd.Simulation(seed=-5)
+@pytest.mark.parametrize("seed", [-5, 2**70 + 3])
+def test_checkpoint_keeps_the_seed_as_given(tmp_path, seed):
+    # The core folds seeds into 64 bits; such seeds once came back folded from a checkpoint.
+    sim = gd.Simulation(seed=seed)
     sim.add_sphere(center=(0, 0, 0), radius=R, material=WHEAT)
     sim.save(tmp_path / "s.ckpt")
-    assert gd.Simulation.load(tmp_path / "s.ckpt").seed == -5
+    assert gd.Simulation.load(tmp_path / "s.ckpt").seed == seed
 
 
 # ---------------------------------------------------------------- output

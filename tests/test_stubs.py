@@ -156,5 +156,7 @@ def test_stub_checker_sees_a_missing_name():
     # The comparison itself must be able to fail: drop one def and it must be noticed.
     tree = _stub_tree()
     sim = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Simulation")
+    runtime = _public(vars(_core.Simulation))
+    before = runtime - _public(_stub_members(sim.body))
     sim.body = [n for n in sim.body if not (isinstance(n, ast.FunctionDef) and n.name == "wall_torque")]
-    assert _public(vars(_core.Simulation)) - _public(_stub_members(sim.body)) == {"wall_torque"}
+    assert runtime - _public(_stub_members(sim.body)) - before == {"wall_torque"}

@@ -45,6 +45,10 @@ class Simulation:
         also "standard", "a") or "epsd" (also "c"); rolling_damping: fraction of critical (EPSD)."""
     def material_names(self) -> list[str]:
         """Material names in index order."""
+    def set_metadata(self, key: str, value: str) -> None:
+        """Record a fact with the state (seed as given, input hash, ...); kept in checkpoints."""
+    def metadata(self) -> dict[str, str]:
+        """The recorded facts, by key."""
 
     # -- particles --
     def add_sphere(
@@ -186,6 +190,13 @@ class Simulation:
         """Mass-specific fracture energy of the given bodies, J/kg (inf: unbreakable)."""
     def damage(self, ids: Sequence[int]) -> list[float]:
         """Accumulated Tavares damage of the given bodies, 0 … 1."""
+    def breakage_events(self) -> list[tuple[float, int, float, float, float, int, float]]:
+        """One row per breakage: (time s, parent_id, parent_diameter m (volume-equivalent),
+        absorbed_energy J/kg, t10 (mass fraction finer than a tenth of the parent), n_fragments,
+        fines_mass kg (below d_min, removed))."""
+    @property
+    def fines_mass(self) -> float:
+        """Mass that left the domain as fines below d_min so far, kg."""
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy, J."""
     def contact_statistics(self) -> tuple[int, float]:
