@@ -15,7 +15,7 @@ pub fn kick(b: &mut Bodies, h: f64) {
         .for_each(|(v, l, w, f, t, m, i, q)| {
             axpy(v, h / *m, *f);
             axpy(l, h, *t);
-            *w = Bodies::omega_from_momentum(*q, *i, *l);
+            *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(*q, *i, *l) };
         });
 }
 

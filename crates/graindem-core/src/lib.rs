@@ -5,6 +5,7 @@
 pub mod breakage;
 pub mod contact;
 pub mod error;
+pub mod forces;
 pub mod geometry;
 pub mod integrate;
 pub mod io;

@@ -6,12 +6,12 @@
 //! bit-identical whatever the number of threads.
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::breakage::{self, progeny, rng, BreakageEvent};
-use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
+use crate::contact::MaterialPair;
+use crate::forces::{self, PairOut, WallContact};
 use crate::error::{check_finite_vec, check_range, SimError};
-use crate::geometry::{Wall, WallHit, WallShape};
+use crate::geometry::{Wall, WallShape};
 use crate::integrate;
 use crate::io::vtk::VtkOutput;
 use crate::material::{Interaction, Material};
@@ -24,33 +24,6 @@ use crate::state::{BodySpec, ParticleState};
 pub const DEFAULT_RAYLEIGH_FRACTION: f64 = 0.2;
 /// Rebuilds between spatial reorderings of the particle arrays.
 const REORDER_EVERY: u64 = 16;
-
-/// A contact of one sphere with a wall, with its history.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
-pub struct WallContact {
-    pub wall: u32,
-    pub feature: u32,
-    pub history: ContactHistory,
-    #[serde(skip)]
-    pub force: Vec3,
-    #[serde(skip)]
-    pub torque_body: Vec3,
-    #[serde(skip)]
-    pub point: Vec3,
-    /// The sphere's share of the contact's strain energy (J).
-    #[serde(skip)]
-    pub energy: f64,
-}
-
-#[derive(Clone, Copy, Default)]
-struct PairOut {
-    force: Vec3,
-    torque_i: Vec3,
-    torque_j: Vec3,
-    /// Strain-energy shares of the two bodies (J).
-    energy_i: f64,
-    energy_j: f64,
-}
 
 #[derive(Clone, Serialize, Deserialize)]
 pub struct Simulation {
@@ -69,6 +42,10 @@ pub struct Simulation {
     pub walls: Vec<Wall>,
     nlist: NeighborList,
     wall_contacts: Vec<Vec<WallContact>>,
+    /// Static walls within reach of each sphere until the next list rebuild (derived from the
+    /// list's reference positions, so not stored in checkpoints).
+    #[serde(skip)]
+    wall_near: Vec<forces::WallMask>,
     rebuild_requested: bool,
     /// Whether `bodies.force`/`torque` hold the forces of the current state (else computed
     /// before the first kick; computing twice would advance the tangential springs twice).
@@ -108,6 +85,7 @@ impl Simulation {
             walls: Vec::new(),
             nlist: NeighborList::default(),
             wall_contacts: Vec::new(),
+            wall_near: Vec::new(),
             rebuild_requested: true,
             forces_valid: false,
             metadata: Default::default(),
@@ -344,10 +322,14 @@ impl Simulation {
         self.check_material(material)?;
         self.walls.push(Wall::new(shape, material));
         self.forces_valid = false;
+        self.rebuild_requested = true;
         Ok((self.walls.len() - 1) as u32)
     }
 
+    /// A wall to change (its motion, say); the per-sphere wall masks are rebuilt before the next
+    /// step, since a wall that stops moving is only tested where it was in reach.
     pub fn wall_mut(&mut self, w: u32) -> Result<&mut Wall, SimError> {
+        self.rebuild_requested = true;
         let n = self.walls.len();
         self.walls.get_mut(w as usize).ok_or_else(|| SimError::InvalidInput(format!("wall {w} does not exist ({n} walls)")))
     }
@@ -492,6 +474,7 @@ impl Simulation {
         }
         let s = &self.particles.spheres;
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, map.as_deref());
+        self.wall_near = forces::near_walls(&self.nlist.ref_pos, &s.radius, &self.walls, self.skin);
         self.pair_out.resize(self.nlist.len(), PairOut::default());
         self.rebuild_requested = false;
     }
@@ -521,144 +504,28 @@ impl Simulation {
 
     fn compute_forces(&mut self) -> Result<(), SimError> {
         self.maybe_rebuild();
-        let dt = self.dt;
-        let frac = self.max_overlap_fraction;
-        let too_deep = AtomicBool::new(false);
-        let nmat = self.materials.len();
-        let ps = &self.particles;
-        let (bodies, spheres) = (&ps.bodies, &ps.spheres);
-        let table = &self.pair_table;
-        let nl = &mut self.nlist;
-
-        // Sphere–sphere pairs.
-        (&mut nl.history, &mut self.pair_out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, out, &i, &j)| {
-            let (i, j) = (i as usize, j as usize);
-            let d = sub(spheres.pos[i], spheres.pos[j]);
-            let (ri, rj) = (spheres.radius[i], spheres.radius[j]);
-            let dist2 = norm2(d);
-            let cut = ri + rj;
-            if dist2 >= cut * cut {
-                *h = ContactHistory::default();
-                *out = PairOut::default();
-                return;
-            }
-            let dist = dist2.sqrt();
-            let overlap = cut - dist;
-            if overlap > frac * ri.min(rj) {
-                too_deep.store(true, Ordering::Relaxed);
-            }
-            let n = scale(d, 1.0 / dist);
-            let (bi, bj) = (spheres.body[i] as usize, spheres.body[j] as usize);
-            let c = sub(spheres.pos[i], scale(n, ri - 0.5 * overlap));
-            let (xi, xj) = (bodies.pos[bi], bodies.pos[bj]);
-            let vi = add(bodies.vel[bi], cross(bodies.omega[bi], sub(c, xi)));
-            let vj = add(bodies.vel[bj], cross(bodies.omega[bj], sub(c, xj)));
-            let mp = table[bodies.material[bi] as usize * nmat + bodies.material[bj] as usize].as_ref().unwrap();
-            let (mi, mj) = (bodies.mass[bi], bodies.mass[bj]);
-            let (ii, ij) = (min3(bodies.inertia[bi]), min3(bodies.inertia[bj]));
-            let p = PairParams {
-                e_star: mp.e_star,
-                g_star: mp.g_star,
-                r_star: ri * rj / (ri + rj),
-                m_star: mi * mj / (mi + mj),
-                damping: mp.damping,
-                friction: mp.friction,
-                rolling_friction: mp.rolling_friction,
-                rolling_model: mp.rolling_model,
-                rolling_damping: mp.rolling_damping,
-                lever_i: ri,
-                lever_j: rj,
-                rolling_inertia: ii * ij / (ii + ij),
-                rolling_inertia_contact: 1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj)),
-            };
-            let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
-            let f = contact_force(&k, &p, h, dt);
-            h.overlap = overlap;
-            let (un, ut) = strain_energy(&p, overlap, h);
-            *out = PairOut {
-                force: f.force,
-                torque_i: add(cross(sub(c, xi), f.force), f.torque_i),
-                torque_j: add(cross(sub(c, xj), scale(f.force, -1.0)), f.torque_j),
-                energy_i: mp.share * (un + mp.shear_fraction.0 * ut),
-                energy_j: (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut),
-            };
-        });
-
-        // Sphere–wall contacts.
-        let walls = &self.walls;
-        let time = self.time;
-        self.wall_contacts.par_iter_mut().enumerate().for_each_init(
-            || (Vec::<u32>::new(), Vec::<WallHit>::new()),
-            |(scratch, hits), (s, contacts)| {
-                let (c, r) = (spheres.pos[s], spheres.radius[s]);
-                let b = spheres.body[s] as usize;
-                let old = std::mem::take(contacts);
-                for (wi, w) in walls.iter().enumerate() {
-                    if !w.enabled {
-                        continue;
-                    }
-                    hits.clear();
-                    w.hits(c, r, scratch, hits);
-                    for hit in hits.iter() {
-                        if hit.overlap > frac * r {
-                            too_deep.store(true, Ordering::Relaxed);
-                        }
-                        let mut hist = old
-                            .iter()
-                            .find(|o| o.wall == wi as u32 && o.feature == hit.feature)
-                            .map(|o| o.history)
-                            .unwrap_or_default();
-                        let mp = table[bodies.material[b] as usize * nmat + w.material as usize].as_ref().unwrap();
-                        let m = bodies.mass[b];
-                        let ii = min3(bodies.inertia[b]);
-                        let p = PairParams {
-                            e_star: mp.e_star,
-                            g_star: mp.g_star,
-                            r_star: r,
-                            m_star: m,
-                            damping: mp.damping,
-                            friction: mp.friction,
-                            rolling_friction: mp.rolling_friction,
-                            rolling_model: mp.rolling_model,
-                            rolling_damping: mp.rolling_damping,
-                            lever_i: r,
-                            lever_j: 0.0,
-                            rolling_inertia: ii,
-                            rolling_inertia_contact: ii + m * r * r,
-                        };
-                        let xb = bodies.pos[b];
-                        // Contact point halfway into the overlap, as for sphere pairs: the lever
-                        // arm of the tangential force is R − δ/2.
-                        let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
-                        let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(cp, xb)));
-                        let vw = w.motion.point_velocity(w.motion.velocity_at(time), cp);
-                        let k = ContactKinematics {
-                            normal: hit.normal,
-                            overlap: hit.overlap,
-                            rel_vel: sub(vp, vw),
-                            rel_omega: sub(bodies.omega[b], w.motion.omega),
-                        };
-                        let f = contact_force(&k, &p, &mut hist, dt);
-                        hist.overlap = hit.overlap;
-                        let (un, ut) = strain_energy(&p, hit.overlap, &hist);
-                        contacts.push(WallContact {
-                            wall: wi as u32,
-                            feature: hit.feature,
-                            history: hist,
-                            force: f.force,
-                            torque_body: add(cross(sub(cp, xb), f.force), f.torque_i),
-                            point: cp,
-                            energy: mp.share * (un + mp.shear_fraction.0 * ut),
-                        });
-                    }
-                }
-            },
-        );
-
-        if too_deep.load(Ordering::Relaxed) {
+        let ctx = forces::Context {
+            bodies: &self.particles.bodies,
+            spheres: &self.particles.spheres,
+            table: &self.pair_table,
+            nmat: self.materials.len(),
+            dt: self.dt,
+            max_overlap: self.max_overlap_fraction,
+        };
+        let deep_pair = forces::pair_forces(&ctx, &mut self.nlist, &mut self.pair_out);
+        let deep_wall = forces::wall_forces(&ctx, &self.walls, self.time, &self.wall_near, &mut self.wall_contacts);
+        if deep_pair || deep_wall {
             return Err(self.overlap_error());
         }
-        self.gather_forces();
+        forces::gather(
+            self.gravity,
+            &self.nlist,
+            &self.pair_out,
+            &self.wall_contacts,
+            &mut self.particles.bodies,
+            &mut self.absorbed,
+            &mut self.walls,
+        );
         Ok(())
     }
 
@@ -805,54 +672,6 @@ impl Simulation {
         self.forces_valid = true;
     }
 
-    /// Sum pair and wall contributions per body in a fixed order, plus gravity; wall loads too.
-    fn gather_forces(&mut self) {
-        let g = self.gravity;
-        let nl = &self.nlist;
-        let po = &self.pair_out;
-        let wc = &self.wall_contacts;
-        let b = &mut self.particles.bodies;
-        self.absorbed.resize(b.len(), 0.0);
-        (&mut b.force, &mut b.torque, &mut self.absorbed, &b.mass, &b.first, &b.count).into_par_iter().for_each(|(f, t, u, m, first, count)| {
-            let mut fs = scale(g, *m);
-            let mut ts = ZERO;
-            let mut us = 0.0;
-            for s in *first as usize..(*first + *count) as usize {
-                for k in nl.start[s] as usize..nl.start[s + 1] as usize {
-                    fs = add(fs, po[k].force);
-                    ts = add(ts, po[k].torque_i);
-                    us += po[k].energy_i;
-                }
-                for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
-                    let k = nl.rslot[r] as usize;
-                    fs = sub(fs, po[k].force);
-                    ts = add(ts, po[k].torque_j);
-                    us += po[k].energy_j;
-                }
-                for c in &wc[s] {
-                    fs = add(fs, c.force);
-                    ts = add(ts, c.torque_body);
-                    us += c.energy;
-                }
-            }
-            *f = fs;
-            *t = ts;
-            *u = us;
-        });
-        for w in self.walls.iter_mut() {
-            w.force = ZERO;
-            w.torque = ZERO;
-        }
-        for contacts in wc {
-            for c in contacts {
-                let w = &mut self.walls[c.wall as usize];
-                let on_wall = scale(c.force, -1.0);
-                w.force = add(w.force, on_wall);
-                w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
-            }
-        }
-    }
-
     fn overlap_error(&self) -> SimError {
         let s = &self.particles.spheres;
         let b = &self.particles.bodies;
@@ -900,6 +719,11 @@ impl Simulation {
         &self.wall_contacts
     }
 
+    /// Neighbour-list builds so far.
+    pub fn neighbor_builds(&self) -> u64 {
+        self.nlist.builds
+    }
+
     /// Number of sphere pairs in contact and their mean overlap (m).
     pub fn contact_statistics(&self) -> (usize, f64) {
         let s = &self.particles.spheres;
@@ -921,10 +745,11 @@ impl Simulation {
         self.pair_table.clear();
         self.prepare_pair_table();
         self.pair_out = vec![PairOut::default(); self.nlist.len()];
+        let radius = &self.particles.spheres.radius;
+        self.wall_near = if self.nlist.ref_pos.len() == radius.len() {
+            forces::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)
+        } else {
+            vec![u64::MAX; radius.len()]
+        };
     }
-}
-
-#[inline]
-fn min3(v: Vec3) -> f64 {
-    v[0].min(v[1]).min(v[2])
 }

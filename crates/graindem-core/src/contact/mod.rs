@@ -64,6 +64,8 @@ pub struct MaterialPair {
     pub share: f64,
     /// Fraction of the tangential strain energy counted for each body (Tavares `shear_fraction`).
     pub shear_fraction: (f64, f64),
+    /// Whether either material breaks (strain energy is only tracked then).
+    pub breakable: bool,
 }
 
 impl MaterialPair {
@@ -82,6 +84,7 @@ impl MaterialPair {
                 a.breakage.as_ref().map_or(0.0, |t| t.shear_fraction),
                 b.breakage.as_ref().map_or(0.0, |t| t.shear_fraction),
             ),
+            breakable: a.breakage.is_some() || b.breakage.is_some(),
         }
     }
 }

@@ -1,0 +1,28 @@
+//! Profiling harness: continue a checkpoint for a number of steps and print the throughput.
+//! `cargo run --release -p graindem-core --example run_checkpoint -- BED.ckpt STEPS THREADS`
+//! (under `perf record` or `valgrind --tool=callgrind` to see where the time goes).
+use std::time::Instant;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() < 4 {
+        eprintln!("usage: run_checkpoint CHECKPOINT STEPS THREADS");
+        std::process::exit(2);
+    }
+    let mut sim = graindem_core::io::checkpoint::load(std::path::Path::new(&args[1])).expect("checkpoint");
+    let steps: u64 = args[2].parse().expect("STEPS");
+    let threads: usize = args[3].parse().expect("THREADS");
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let n = sim.particles.spheres.pos.len();
+    let t = Instant::now();
+    pool.install(|| sim.run(steps, |_, _| true)).expect("run");
+    let secs = t.elapsed().as_secs_f64();
+    let (contacts, overlap) = sim.contact_statistics();
+    println!(
+        "{n} spheres, {steps} steps, {threads} threads: {secs:.3} s, {:.3e} sphere-steps/s, {:.2} contacts/sphere, mean overlap {:.3e} m, {} list builds",
+        n as f64 * steps as f64 / secs,
+        2.0 * contacts as f64 / n as f64,
+        overlap,
+        sim.neighbor_builds()
+    );
+}

@@ -1,0 +1,287 @@
+//! Contact forces of one step. Sphere pairs and sphere–wall contacts are computed in parallel,
+//! each writing only its own slot; the gather then sums them per body in a fixed order, so the
+//! result is bit-identical whatever the number of threads.
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
+use crate::geometry::{Wall, WallHit};
+use crate::math::*;
+use crate::neighbor::NeighborList;
+use crate::state::{Bodies, Spheres};
+
+/// A contact of one sphere with a wall, with its history.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct WallContact {
+    pub wall: u32,
+    pub feature: u32,
+    pub history: ContactHistory,
+    #[serde(skip)]
+    pub force: Vec3,
+    #[serde(skip)]
+    pub torque_body: Vec3,
+    #[serde(skip)]
+    pub point: Vec3,
+    /// The sphere's share of the contact's strain energy (J).
+    #[serde(skip)]
+    pub energy: f64,
+}
+
+#[derive(Clone, Copy, Default)]
+pub(crate) struct PairOut {
+    force: Vec3,
+    torque_i: Vec3,
+    torque_j: Vec3,
+    /// Strain-energy shares of the two bodies (J).
+    energy_i: f64,
+    energy_j: f64,
+}
+
+/// What every contact computation reads.
+pub(crate) struct Context<'a> {
+    pub bodies: &'a Bodies,
+    pub spheres: &'a Spheres,
+    pub table: &'a [Option<MaterialPair>],
+    pub nmat: usize,
+    pub dt: f64,
+    /// Overlap, as a fraction of the smaller radius, above which the run stops.
+    pub max_overlap: f64,
+}
+
+impl Context<'_> {
+    #[inline]
+    fn pair(&self, a: u32, b: u32) -> &MaterialPair {
+        self.table[a as usize * self.nmat + b as usize].as_ref().expect("interaction checked before the run")
+    }
+}
+
+/// Sphere–sphere contacts of the Verlet list; returns true if an overlap is too deep.
+pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, out: &mut [PairOut]) -> bool {
+    let too_deep = AtomicBool::new(false);
+    let (bodies, spheres) = (ctx.bodies, ctx.spheres);
+    (&mut nl.history, out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, out, &i, &j)| {
+        let (i, j) = (i as usize, j as usize);
+        let d = sub(spheres.pos[i], spheres.pos[j]);
+        let (ri, rj) = (spheres.radius[i], spheres.radius[j]);
+        let dist2 = norm2(d);
+        let cut = ri + rj;
+        if dist2 >= cut * cut {
+            *h = ContactHistory::default();
+            *out = PairOut::default();
+            return;
+        }
+        let dist = dist2.sqrt();
+        let overlap = cut - dist;
+        if overlap > ctx.max_overlap * ri.min(rj) {
+            too_deep.store(true, Ordering::Relaxed);
+        }
+        let n = scale(d, 1.0 / dist);
+        let (bi, bj) = (spheres.body[i] as usize, spheres.body[j] as usize);
+        let c = sub(spheres.pos[i], scale(n, ri - 0.5 * overlap));
+        let (xi, xj) = (bodies.pos[bi], bodies.pos[bj]);
+        let vi = add(bodies.vel[bi], cross(bodies.omega[bi], sub(c, xi)));
+        let vj = add(bodies.vel[bj], cross(bodies.omega[bj], sub(c, xj)));
+        let mp = ctx.pair(bodies.material[bi], bodies.material[bj]);
+        let (mi, mj) = (bodies.mass[bi], bodies.mass[bj]);
+        let (ii, ij) = (min3(bodies.inertia[bi]), min3(bodies.inertia[bj]));
+        let p = PairParams {
+            e_star: mp.e_star,
+            g_star: mp.g_star,
+            r_star: ri * rj / (ri + rj),
+            m_star: mi * mj / (mi + mj),
+            damping: mp.damping,
+            friction: mp.friction,
+            rolling_friction: mp.rolling_friction,
+            rolling_model: mp.rolling_model,
+            rolling_damping: mp.rolling_damping,
+            lever_i: ri,
+            lever_j: rj,
+            rolling_inertia: ii * ij / (ii + ij),
+            rolling_inertia_contact: 1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj)),
+        };
+        let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
+        let f = contact_force(&k, &p, h, ctx.dt);
+        h.overlap = overlap;
+        let (energy_i, energy_j) = if mp.breakable {
+            let (un, ut) = strain_energy(&p, overlap, h);
+            (mp.share * (un + mp.shear_fraction.0 * ut), (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut))
+        } else {
+            (0.0, 0.0)
+        };
+        *out = PairOut {
+            force: f.force,
+            torque_i: add(cross(sub(c, xi), f.force), f.torque_i),
+            torque_j: add(cross(sub(c, xj), scale(f.force, -1.0)), f.torque_j),
+            energy_i,
+            energy_j,
+        };
+    });
+    too_deep.load(Ordering::Relaxed)
+}
+
+/// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
+pub type WallMask = u64;
+
+/// Sphere–wall contacts; `near[s]` masks the walls worth testing for sphere s (moving walls are
+/// always tested). Returns true if an overlap is too deep.
+pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[WallMask], contacts: &mut [Vec<WallContact>]) -> bool {
+    let too_deep = AtomicBool::new(false);
+    let (bodies, spheres) = (ctx.bodies, ctx.spheres);
+    contacts.par_iter_mut().enumerate().for_each_init(
+        || (Vec::<u32>::new(), Vec::<WallHit>::new(), Vec::<WallContact>::new()),
+        |(scratch, hits, old), (s, contacts)| {
+            // Keep last step's contacts (for their history) in a buffer reused across spheres.
+            std::mem::swap(contacts, old);
+            contacts.clear();
+            let (c, r) = (spheres.pos[s], spheres.radius[s]);
+            let b = spheres.body[s] as usize;
+            for (wi, w) in walls.iter().enumerate() {
+                let masked_out = wi < 64 && near[s] & (1u64 << wi) == 0 && !w.motion.is_moving();
+                if !w.enabled || masked_out {
+                    continue;
+                }
+                hits.clear();
+                w.hits(c, r, scratch, hits);
+                for hit in hits.iter() {
+                    if hit.overlap > ctx.max_overlap * r {
+                        too_deep.store(true, Ordering::Relaxed);
+                    }
+                    let mut hist = old
+                        .iter()
+                        .find(|o| o.wall == wi as u32 && o.feature == hit.feature)
+                        .map(|o| o.history)
+                        .unwrap_or_default();
+                    let mp = ctx.pair(bodies.material[b], w.material);
+                    let m = bodies.mass[b];
+                    let ii = min3(bodies.inertia[b]);
+                    let p = PairParams {
+                        e_star: mp.e_star,
+                        g_star: mp.g_star,
+                        r_star: r,
+                        m_star: m,
+                        damping: mp.damping,
+                        friction: mp.friction,
+                        rolling_friction: mp.rolling_friction,
+                        rolling_model: mp.rolling_model,
+                        rolling_damping: mp.rolling_damping,
+                        lever_i: r,
+                        lever_j: 0.0,
+                        rolling_inertia: ii,
+                        rolling_inertia_contact: ii + m * r * r,
+                    };
+                    let xb = bodies.pos[b];
+                    // Contact point halfway into the overlap, as for sphere pairs: the lever
+                    // arm of the tangential force is R − δ/2.
+                    let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
+                    let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(cp, xb)));
+                    let vw = w.motion.point_velocity(w.motion.velocity_at(time), cp);
+                    let k = ContactKinematics {
+                        normal: hit.normal,
+                        overlap: hit.overlap,
+                        rel_vel: sub(vp, vw),
+                        rel_omega: sub(bodies.omega[b], w.motion.omega),
+                    };
+                    let f = contact_force(&k, &p, &mut hist, ctx.dt);
+                    hist.overlap = hit.overlap;
+                    let energy = if mp.breakable {
+                        let (un, ut) = strain_energy(&p, hit.overlap, &hist);
+                        mp.share * (un + mp.shear_fraction.0 * ut)
+                    } else {
+                        0.0
+                    };
+                    contacts.push(WallContact {
+                        wall: wi as u32,
+                        feature: hit.feature,
+                        history: hist,
+                        force: f.force,
+                        torque_body: add(cross(sub(cp, xb), f.force), f.torque_i),
+                        point: cp,
+                        energy,
+                    });
+                }
+            }
+        },
+    );
+    too_deep.load(Ordering::Relaxed)
+}
+
+/// Walls each sphere can reach before the next list rebuild: static walls within r + skin/2 of
+/// the positions the list was built at.
+pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) -> Vec<WallMask> {
+    (0..pos.len())
+        .into_par_iter()
+        .map_init(
+            || (Vec::<u32>::new(), Vec::<WallHit>::new()),
+            |(scratch, hits), s| {
+                let reach = radius[s] + 0.5 * skin;
+                let mut mask = 0u64;
+                for (wi, w) in walls.iter().enumerate().take(64) {
+                    hits.clear();
+                    w.hits(pos[s], reach, scratch, hits);
+                    if !hits.is_empty() {
+                        mask |= 1u64 << wi;
+                    }
+                }
+                mask
+            },
+        )
+        .collect()
+}
+
+/// Per-body sums of pair and wall contributions plus gravity, in a fixed order; also each
+/// body's strain energy (J) and the walls' loads.
+pub(crate) fn gather(
+    gravity: Vec3,
+    nl: &NeighborList,
+    po: &[PairOut],
+    wc: &[Vec<WallContact>],
+    b: &mut Bodies,
+    absorbed: &mut Vec<f64>,
+    walls: &mut [Wall],
+) {
+    absorbed.resize(b.len(), 0.0);
+    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.first, &b.count).into_par_iter().for_each(|(f, t, u, m, first, count)| {
+        let mut fs = scale(gravity, *m);
+        let mut ts = ZERO;
+        let mut us = 0.0;
+        for s in *first as usize..(*first + *count) as usize {
+            for k in nl.start[s] as usize..nl.start[s + 1] as usize {
+                fs = add(fs, po[k].force);
+                ts = add(ts, po[k].torque_i);
+                us += po[k].energy_i;
+            }
+            for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
+                let k = nl.rslot[r] as usize;
+                fs = sub(fs, po[k].force);
+                ts = add(ts, po[k].torque_j);
+                us += po[k].energy_j;
+            }
+            for c in &wc[s] {
+                fs = add(fs, c.force);
+                ts = add(ts, c.torque_body);
+                us += c.energy;
+            }
+        }
+        *f = fs;
+        *t = ts;
+        *u = us;
+    });
+    for w in walls.iter_mut() {
+        w.force = ZERO;
+        w.torque = ZERO;
+    }
+    for contacts in wc {
+        for c in contacts {
+            let w = &mut walls[c.wall as usize];
+            let on_wall = scale(c.force, -1.0);
+            w.force = add(w.force, on_wall);
+            w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
+        }
+    }
+}
+
+#[inline]
+pub(crate) fn min3(v: Vec3) -> f64 {
+    v[0].min(v[1]).min(v[2])
+}
