@@ -39,7 +39,13 @@ def _calibrate(args) -> int:
     return 0
 
 
-SUBCOMMANDS: list[tuple[str, callable]] = [("calibrate", _register_calibrate)]
+def _register_run(subparsers) -> None:
+    from graindem.experiments.command import register
+
+    register(subparsers)
+
+
+SUBCOMMANDS: list[tuple[str, callable]] = [("calibrate", _register_calibrate), ("run", _register_run)]
 
 
 def register_subcommand(name: str, register) -> None:
