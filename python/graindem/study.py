@@ -15,6 +15,7 @@ config sections, the hashes of the stages it reads, quick mode, graindem version
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import json
@@ -27,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from graindem.calibrate.output import to_jsonable, write_csv, write_json
-from graindem.campaign import STORE_NAME, RunSpec, RunStore, graindem_version, run_campaign
+from graindem.campaign import STORE_NAME, RunSpec, RunStore, dask_client, graindem_version, run_campaign
 
 __all__ = ["STAGES", "StudyContext", "load_study_file", "run_study_file", "add_parser"]
 
@@ -43,6 +44,14 @@ class StudyContext:
     runner: object = None           # runner(kind, params, seed) -> dict; default graindem.experiments
     progress: bool = True
     results: dict = field(default_factory=dict)    # stage -> its stored record
+    resources: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
+    _client: object = None
+
+    def client(self):
+        """One dask client for every campaign of the study, started when the first one needs it."""
+        if self._client is None:
+            self._client = self.resources.enter_context(dask_client(self.scheduler, self.n_workers))
+        return self._client
 
     @property
     def folder(self) -> Path:
@@ -79,8 +88,9 @@ class StudyContext:
 
     def campaign(self, specs, label: str):
         with RunStore(self.out / STORE_NAME) as store:
-            return run_campaign(specs, store, runner=self.runner, scheduler=self.scheduler,
-                                n_workers=self.n_workers, progress=self.progress,
+            todo = [s for s in specs if store.get(s.key) is None]
+            return run_campaign(specs, store, runner=self.runner, client=self.client() if todo else None,
+                                progress=self.progress,
                                 log_path=self.out / "campaign.log", label=label)
 
     def experiment_config(self, kind: str, wheat_wheat: dict, breakage: dict | None = None) -> dict:
@@ -404,6 +414,11 @@ def run_study_file(path, only: str | None = None, quick: bool = False, out=None,
     ctx = StudyContext(path, config, Path(out) if out is not None else path.parent / default_out, quick, scheduler,
                        n_workers, runner, progress)
     _load_records(ctx)
+    with ctx.resources:
+        return _run_stages(ctx, only, log)
+
+
+def _run_stages(ctx: StudyContext, only: str | None, log) -> dict:
     status = {}
     for stage in STAGES:
         if only is not None and stage.name != only:
@@ -420,7 +435,7 @@ def run_study_file(path, only: str | None = None, quick: bool = False, out=None,
         start = time.perf_counter()
         result = to_jsonable(stage.run(ctx))
         record = {"stage": stage.name, "inputs_hash": digest, "output_hash": _digest(result),
-                  "graindem_version": graindem_version(), "quick": quick, "seed": ctx.seed,
+                  "graindem_version": graindem_version(), "quick": ctx.quick, "seed": ctx.seed,
                   "wall_s": time.perf_counter() - start, "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
                   "result": result}
         write_json(_stage_file(ctx, stage.name), record)

@@ -1,0 +1,49 @@
+"""Figures of a study report that the calibration figures do not already draw."""
+from __future__ import annotations
+
+import numpy as np
+
+from graindem.calibrate.figures import _figure
+
+__all__ = ["design_fit", "verification", "compression_vs_experiment"]
+
+
+def design_fit(observed, predicted, uncertainty):
+    """Simulated angle of each design run against the response surface's prediction."""
+    fig, (ax,) = _figure()
+    ax.errorbar(observed, predicted, xerr=uncertainty, fmt="o", ms=4, label="design runs")
+    lim = [min(np.min(observed), np.min(predicted)) - 0.5, max(np.max(observed), np.max(predicted)) + 0.5]
+    ax.plot(lim, lim, "k--", lw=0.8)
+    ax.set_xlabel("simulated angle of repose (deg)")
+    ax.set_ylabel("response surface (deg)")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def verification(angles, measured_mean, measured_sd, predicted, interval):
+    fig, (ax,) = _figure()
+    x = np.arange(1, len(angles) + 1)
+    ax.plot(x, angles, "o", label="verification replicates")
+    ax.axhspan(measured_mean - measured_sd, measured_mean + measured_sd, color="C1", alpha=0.2,
+               label="measured ± SD")
+    ax.axhline(measured_mean, color="C1")
+    ax.errorbar([len(angles) + 1], [predicted], yerr=[[predicted - interval[0]], [interval[1] - predicted]],
+                fmt="s", color="C2", label="response surface, prediction interval")
+    ax.set_xlabel("replicate")
+    ax.set_ylabel("angle of repose (deg)")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def compression_vs_experiment(runs, experimental):
+    """Simulated force-displacement curves over the experimental one (mm, N)."""
+    fig, (ax,) = _figure()
+    ax.plot(experimental["displacement_mm"], experimental["force_N"], "k-", lw=1.5,
+            label=f"experiment, grain {experimental['grain'][0]}")
+    for run in runs:
+        curve = np.asarray(run["curve"], dtype=float).reshape(-1, 2)
+        ax.plot(curve[:, 0], curve[:, 1], lw=0.9, label=f"graindem, seed {run['seed']}")
+    ax.set_xlabel("displacement (mm)")
+    ax.set_ylabel("force (N)")
+    ax.legend(fontsize=7)
+    return fig
