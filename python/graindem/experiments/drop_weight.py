@@ -20,7 +20,7 @@ from graindem.experiments.config import Field, known_sections, quick_scale, read
 from graindem.experiments.grains import GrainFactory
 from graindem.experiments.physics import SECTIONS, read_physics
 from graindem.experiments.running import read_output, run_until, setup_output
-from graindem.lab.drop_weight import breakage_vs_impacts, collision_energy_ratio, impact_energy, plane_strain_modulus
+from graindem.lab.drop_weight import collision_energy_ratio, impact_energy, plane_strain_modulus
 
 __all__ = ["FIELDS", "run"]
 
@@ -126,14 +126,15 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
             print(f"drop-weight: impact {n}/{p['max_impacts']}, {done}/{len(gids)} grains broken", flush=True)
     save_rows()
     n_done = max((i for i in impacts if i is not None), default=0)
-    curve = breakage_vs_impacts([i if i is not None else p["max_impacts"] for i in impacts],
-                                [i is not None for i in impacts])
+    # unbroken grains stay in the denominator (censored at the impact limit)
+    numbers = np.arange(1, p["max_impacts"] + 1)
+    probability = [sum(i is not None and i <= n for i in impacts) / len(impacts) for n in numbers]
     balance = float(sim.masses().sum() + sim.fines_mass - created)
     ek = [impact_energy(p["ball_mass"], p["drop_height"], float(m), g=9.81, e=e_ratio) for m in grain_mass]
     events = sim.breakage_events()
     result = {
         "impacts_to_fracture": impacts,
-        "breakage_probability": curve["probability"].tolist(),
+        "breakage_probability": probability,
         "impact_energy_J_per_kg": float(np.mean(ek)),
         "impact_energy_e1_J_per_kg": float(np.mean([x / e_ratio for x in ek])),
         "collision_energy_ratio": e_ratio,
@@ -151,7 +152,7 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(5, 4))
-        ax.step(curve["impact"], curve["probability"], where="post")
+        ax.step(numbers, probability, where="post")
         ax.set_xlabel("impact number")
         ax.set_ylabel("probability of breakage")
         ax.set_ylim(0, 1)
