@@ -60,9 +60,7 @@ class StudyContext:
     def section(self, name: str) -> dict:
         """A config table with the [quick] overrides of that table applied in quick mode."""
         base = copy.deepcopy(self.config.get(name, {}))
-        if self.quick:
-            base.update(copy.deepcopy(self.config.get("quick", {}).get(name, {})))
-        return base
+        return _merge(base, self.config.get("quick", {}).get(name, {})) if self.quick else base
 
     def value(self, section: str, key: str, kind=float, low=None, high=None):
         """A required number from the config, checked against its allowed range."""
@@ -104,8 +102,18 @@ class StudyContext:
         cfg.update(wheat=wheat, wall=self.section("wall"),
                    contact={"wheat_wheat": wheat_wheat, "wheat_wall": self.stage_result("lab")["wheat_wall"]})
         if self.quick:
-            cfg["quick"] = True
+            cfg.setdefault("quick", True)   # the experiment's own quick scale unless the study sets one
         return cfg
+
+
+def _merge(base: dict, override: dict) -> dict:
+    """base with override's values, nested tables merged key by key."""
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            _merge(base[key], value)
+        else:
+            base[key] = copy.deepcopy(value)
+    return base
 
 
 def load_study_file(path) -> dict:
@@ -338,7 +346,7 @@ def _compression(ctx: StudyContext) -> dict:
     summary = {}
     for key, ref in (("peak_force_N", "experimental_peak_force_N"),
                      ("fracture_energy_mJ", "experimental_fracture_energy_mJ")):
-        values = np.array([r.result[key] for r in ok], dtype=float)
+        values = np.array([r.result[key] for r in ok if r.result[key] is not None], dtype=float)
         mean = float(values.mean()) if values.size else float("nan")
         summary[key] = {"simulated_mean": mean, "simulated_sd": float(values.std(ddof=1)) if values.size > 1 else None,
                         "experimental": published[ref],
