@@ -12,6 +12,7 @@ displacements, for quick runs: the loading stays quasi-static while the indenter
 slower than the grain's elastic response (test_experiments_compression checks the result
 does not change materially). Fracture is the first force drop of `drop_fraction` below the
 running peak (the lab reduction's rule), the energy is the area under the curve up to it.
+A force drop with no breakage event is not fracture: it is flagged (force_drop_without_breakage).
 A run stops at the end of the travel, `post_fracture_travel` after fracture, or at `max_force`.
 """
 from __future__ import annotations
@@ -193,10 +194,16 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
                          "or lengthen compression.duration")
     metrics = _curve_metrics(disp, force, p)
     events = sim.breakage_events()
+    # a drop with no breakage event is a contact artefact, not fracture (reported, see module doc)
+    drop_without_breakage = bool(metrics["broken"] and not len(events))
+    if drop_without_breakage:
+        metrics = {**metrics, "broken": False, "fracture_energy_mJ": None, "fracture_displacement_mm": None,
+                   "fracture_force_N": None, "peak_force_N": float(force.max())}
     balance = float(sim.masses().sum() + sim.fines_mass - created)
     result = {
         **metrics,
         "curve": [[float(d * 1e3), float(f)] for d, f in zip(disp, force)],
+        "force_drop_without_breakage": drop_without_breakage,
         "stopped_at_max_force": bool(force.max() >= p["max_force"]),
         "breakage_events": int(len(events)),
         "absorbed_at_fracture_J_per_kg": float(events["absorbed_energy"].iloc[0]) if len(events) else None,
