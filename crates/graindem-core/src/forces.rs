@@ -59,65 +59,73 @@ impl Context<'_> {
 /// Sphere–sphere contacts of the Verlet list; returns true if an overlap is too deep.
 pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, out: &mut [PairOut]) -> bool {
     let too_deep = AtomicBool::new(false);
-    let (bodies, spheres) = (ctx.bodies, ctx.spheres);
     (&mut nl.history, out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, out, &i, &j)| {
-        let (i, j) = (i as usize, j as usize);
-        let d = sub(spheres.pos[i], spheres.pos[j]);
-        let (ri, rj) = (spheres.radius[i], spheres.radius[j]);
-        let dist2 = norm2(d);
-        let cut = ri + rj;
-        if dist2 >= cut * cut {
-            *h = ContactHistory::default();
-            *out = PairOut::default();
-            return;
-        }
-        let dist = dist2.sqrt();
-        let overlap = cut - dist;
-        if overlap > ctx.max_overlap * ri.min(rj) {
+        let mut deep = false;
+        *out = pair_contact(ctx, h, i as usize, j as usize, &mut deep);
+        if deep {
             too_deep.store(true, Ordering::Relaxed);
         }
-        let n = scale(d, 1.0 / dist);
-        let (bi, bj) = (spheres.body[i] as usize, spheres.body[j] as usize);
-        let c = sub(spheres.pos[i], scale(n, ri - 0.5 * overlap));
-        let (xi, xj) = (bodies.pos[bi], bodies.pos[bj]);
-        let vi = add(bodies.vel[bi], cross(bodies.omega[bi], sub(c, xi)));
-        let vj = add(bodies.vel[bj], cross(bodies.omega[bj], sub(c, xj)));
-        let mp = ctx.pair(bodies.material[bi], bodies.material[bj]);
-        let (mi, mj) = (bodies.mass[bi], bodies.mass[bj]);
-        let (ii, ij) = (min3(bodies.inertia[bi]), min3(bodies.inertia[bj]));
-        let p = PairParams {
-            e_star: mp.e_star,
-            g_star: mp.g_star,
-            r_star: ri * rj / (ri + rj),
-            m_star: mi * mj / (mi + mj),
-            damping: mp.damping,
-            friction: mp.friction,
-            rolling_friction: mp.rolling_friction,
-            rolling_model: mp.rolling_model,
-            rolling_damping: mp.rolling_damping,
-            lever_i: ri,
-            lever_j: rj,
-            rolling_inertia: ii * ij / (ii + ij),
-            rolling_inertia_contact: 1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj)),
-        };
-        let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
-        let f = contact_force(&k, &p, h, ctx.dt);
-        h.overlap = overlap;
-        let (energy_i, energy_j) = if mp.breakable {
-            let (un, ut) = strain_energy(&p, overlap, h);
-            (mp.share * (un + mp.shear_fraction.0 * ut), (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut))
-        } else {
-            (0.0, 0.0)
-        };
-        *out = PairOut {
-            force: f.force,
-            torque_i: add(cross(sub(c, xi), f.force), f.torque_i),
-            torque_j: add(cross(sub(c, xj), scale(f.force, -1.0)), f.torque_j),
-            energy_i,
-            energy_j,
-        };
     });
     too_deep.load(Ordering::Relaxed)
+}
+
+/// Force of one sphere pair (zero, with the history reset, when they do not touch).
+#[inline]
+fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_deep: &mut bool) -> PairOut {
+    let (bodies, spheres) = (ctx.bodies, ctx.spheres);
+    let d = sub(spheres.pos[i], spheres.pos[j]);
+    let (ri, rj) = (spheres.radius[i], spheres.radius[j]);
+    let dist2 = norm2(d);
+    let cut = ri + rj;
+    if dist2 >= cut * cut {
+        *h = ContactHistory::default();
+        return PairOut::default();
+    }
+    let dist = dist2.sqrt();
+    let overlap = cut - dist;
+    if overlap > ctx.max_overlap * ri.min(rj) {
+        *too_deep = true;
+    }
+    let n = scale(d, 1.0 / dist);
+    let (bi, bj) = (spheres.body[i] as usize, spheres.body[j] as usize);
+    let c = sub(spheres.pos[i], scale(n, ri - 0.5 * overlap));
+    let (xi, xj) = (bodies.pos[bi], bodies.pos[bj]);
+    let vi = add(bodies.vel[bi], cross(bodies.omega[bi], sub(c, xi)));
+    let vj = add(bodies.vel[bj], cross(bodies.omega[bj], sub(c, xj)));
+    let mp = ctx.pair(bodies.material[bi], bodies.material[bj]);
+    let (mi, mj) = (bodies.mass[bi], bodies.mass[bj]);
+    let (ii, ij) = (min3(bodies.inertia[bi]), min3(bodies.inertia[bj]));
+    let p = PairParams {
+        e_star: mp.e_star,
+        g_star: mp.g_star,
+        r_star: ri * rj / (ri + rj),
+        m_star: mi * mj / (mi + mj),
+        damping: mp.damping,
+        friction: mp.friction,
+        rolling_friction: mp.rolling_friction,
+        rolling_model: mp.rolling_model,
+        rolling_damping: mp.rolling_damping,
+        lever_i: ri,
+        lever_j: rj,
+        rolling_inertia: ii * ij / (ii + ij),
+        rolling_inertia_contact: 1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj)),
+    };
+    let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
+    let f = contact_force(&k, &p, h, ctx.dt);
+    h.overlap = overlap;
+    let (energy_i, energy_j) = if mp.breakable {
+        let (un, ut) = strain_energy(&p, overlap, h);
+        (mp.share * (un + mp.shear_fraction.0 * ut), (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut))
+    } else {
+        (0.0, 0.0)
+    };
+    PairOut {
+        force: f.force,
+        torque_i: add(cross(sub(c, xi), f.force), f.torque_i),
+        torque_j: add(cross(sub(c, xj), scale(f.force, -1.0)), f.torque_j),
+        energy_i,
+        energy_j,
+    }
 }
 
 /// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
