@@ -127,7 +127,7 @@ def test_unchanged_stages_are_not_rerun(quick_study):
 def test_a_changed_section_reruns_its_stage_and_what_follows(quick_study, tmp_path):
     path, original, _ = quick_study
     out = shutil.copytree(original, tmp_path / "out")
-    text = path.read_text().replace("compression = { replicates = 1 }", "compression = { replicates = 2 }")
+    text = path.read_text().replace("compression = { replicates = 1,", "compression = { replicates = 2,")
     changed = tmp_path / "study.toml"
     changed.write_text(text)
     status = run_study_file(changed, quick=True, out=out, n_workers=2, runner=tiny_lab, progress=False)

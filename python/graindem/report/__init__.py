@@ -4,13 +4,12 @@ from __future__ import annotations
 import shutil
 import time
 
-import numpy as np
 import pandas as pd
 
 from graindem.calibrate import figures as calfig
 from graindem.calibrate.output import atomic_write, save_figure, write_json
 from graindem.report import figures as repfig
-from graindem.report.html import esc, fmt, page, table
+from graindem.report.html import esc, figure, fmt, page, table
 
 __all__ = ["SECTIONS", "write_report"]
 
@@ -93,7 +92,7 @@ def write_report(ctx) -> dict:
     }
     sections = []
     for sid, heading in SECTIONS.items():
-        html_figs = "".join(_figure_html(path, cap) for path, cap in figs[sid])
+        html_figs = "".join(figure(path, cap) for path, cap in figs[sid])
         sections.append((sid, heading, bodies[sid] + html_figs))
     title = ctx.section("study").get("name", ctx.path.stem) + (" (quick mode)" if ctx.quick else "")
     report_html = out / "report.html"
@@ -102,12 +101,6 @@ def write_report(ctx) -> dict:
             "figures": {k: [p for p, _ in v] for k, v in figs.items()}, "sections": list(SECTIONS)}
     write_json(out / "report.json", data)
     return {"html": str(report_html), "json": str(out / "report.json"), "figures": data["figures"]}
-
-
-def _figure_html(path, caption):
-    from graindem.report.html import figure
-
-    return figure(path, caption)
 
 
 def _contact(lab):
