@@ -80,7 +80,8 @@ class Wall:
 class Simulation:
     """A DEM simulation. SI units throughout (m, s, kg, N, Pa).
 
-    `dt` defaults to 20 % of the Rayleigh time of the smallest sphere; setting a larger step
+    `dt` defaults to 20 % of the Rayleigh time of the smallest sphere (10 % once multi-sphere
+    clumps are present: their spin under many simultaneous contacts needs it); setting a larger step
     than the Rayleigh time is refused. `threads` (0 = all cores) does not change results: runs
     are bit-identical whatever the thread count.
     """

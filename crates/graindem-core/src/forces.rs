@@ -21,6 +21,9 @@ pub struct WallContact {
     pub force: Vec3,
     #[serde(skip)]
     pub torque_body: Vec3,
+    /// Constant rolling torque on the body (limited per body in the gather).
+    #[serde(skip)]
+    pub rolling: Vec3,
     #[serde(skip)]
     pub point: Vec3,
     /// The sphere's share of the contact's strain energy (J).
@@ -33,6 +36,9 @@ pub(crate) struct PairOut {
     force: Vec3,
     torque_i: Vec3,
     torque_j: Vec3,
+    /// Constant rolling torques on the two bodies (limited per body in the gather).
+    rolling_i: Vec3,
+    rolling_j: Vec3,
     /// Strain-energy shares of the two bodies (J).
     energy_i: f64,
     energy_j: f64,
@@ -99,7 +105,8 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_d
         e_star: mp.e_star,
         g_star: mp.g_star,
         r_star: ri * rj / (ri + rj),
-        m_star: mi * mj / (mi + mj),
+        m_star: 1.0 / (inv_mass_at(mi, ii, sub(c, xi), n) + inv_mass_at(mj, ij, sub(c, xj), n)),
+        m_star_t: 1.0 / (inv_mass_tangential(mi, ii, sub(c, xi)) + inv_mass_tangential(mj, ij, sub(c, xj))),
         damping: mp.damping,
         friction: mp.friction,
         rolling_friction: mp.rolling_friction,
@@ -107,7 +114,6 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_d
         rolling_damping: mp.rolling_damping,
         lever_i: ri,
         lever_j: rj,
-        rolling_inertia: ii * ij / (ii + ij),
         rolling_inertia_contact: 1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj)),
     };
     let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
@@ -119,10 +125,18 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_d
     } else {
         (0.0, 0.0)
     };
+    let (lever_i, lever_j) = (cross(sub(c, xi), f.force), cross(sub(c, xj), scale(f.force, -1.0)));
+    let (torque_i, torque_j, rolling_i, rolling_j) = if f.constant_torque {
+        (lever_i, lever_j, f.torque_i, f.torque_j)
+    } else {
+        (add(lever_i, f.torque_i), add(lever_j, f.torque_j), ZERO, ZERO)
+    };
     PairOut {
         force: f.force,
-        torque_i: add(cross(sub(c, xi), f.force), f.torque_i),
-        torque_j: add(cross(sub(c, xj), scale(f.force, -1.0)), f.torque_j),
+        torque_i,
+        torque_j,
+        rolling_i,
+        rolling_j,
         energy_i,
         energy_j,
     }
@@ -163,11 +177,16 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                     let mp = ctx.pair(bodies.material[b], w.material);
                     let m = bodies.mass[b];
                     let ii = min3(bodies.inertia[b]);
+                    let xb = bodies.pos[b];
+                    // Contact point halfway into the overlap, as for sphere pairs: the lever
+                    // arm of the tangential force is R − δ/2.
+                    let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
                     let p = PairParams {
                         e_star: mp.e_star,
                         g_star: mp.g_star,
                         r_star: r,
-                        m_star: m,
+                        m_star: 1.0 / inv_mass_at(m, ii, sub(cp, xb), hit.normal),
+                        m_star_t: 1.0 / inv_mass_tangential(m, ii, sub(cp, xb)),
                         damping: mp.damping,
                         friction: mp.friction,
                         rolling_friction: mp.rolling_friction,
@@ -175,13 +194,8 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                         rolling_damping: mp.rolling_damping,
                         lever_i: r,
                         lever_j: 0.0,
-                        rolling_inertia: ii,
                         rolling_inertia_contact: ii + m * r * r,
                     };
-                    let xb = bodies.pos[b];
-                    // Contact point halfway into the overlap, as for sphere pairs: the lever
-                    // arm of the tangential force is R − δ/2.
-                    let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
                     let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(cp, xb)));
                     let vw = w.motion.point_velocity(w.motion.velocity_at(time), cp);
                     let k = ContactKinematics {
@@ -198,12 +212,15 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                     } else {
                         0.0
                     };
+                    let lever = cross(sub(cp, xb), f.force);
+                    let (torque_body, rolling) = if f.constant_torque { (lever, f.torque_i) } else { (add(lever, f.torque_i), ZERO) };
                     contacts.push(WallContact {
                         wall: wi as u32,
                         feature: hit.feature,
                         history: hist,
                         force: f.force,
-                        torque_body: add(cross(sub(cp, xb), f.force), f.torque_i),
+                        torque_body,
+                        rolling,
                         point: cp,
                         energy,
                     });
@@ -238,9 +255,13 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
 }
 
 /// Per-body sums of pair and wall contributions plus gravity, in a fixed order; also each
-/// body's strain energy (J) and the walls' loads.
+/// body's strain energy (J) and the walls' loads. The constant rolling torques of all a body's
+/// contacts are limited together so they cannot reverse its spin within the step (each alone
+/// may, and with several contacts the overshoots compound into a growing oscillation).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn gather(
     gravity: Vec3,
+    dt: f64,
     nl: &NeighborList,
     po: &[PairOut],
     wc: &[Vec<WallContact>],
@@ -249,32 +270,43 @@ pub(crate) fn gather(
     walls: &mut [Wall],
 ) {
     absorbed.resize(b.len(), 0.0);
-    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.first, &b.count).into_par_iter().for_each(|(f, t, u, m, first, count)| {
-        let mut fs = scale(gravity, *m);
-        let mut ts = ZERO;
-        let mut us = 0.0;
-        for s in *first as usize..(*first + *count) as usize {
-            for k in nl.start[s] as usize..nl.start[s + 1] as usize {
-                fs = add(fs, po[k].force);
-                ts = add(ts, po[k].torque_i);
-                us += po[k].energy_i;
+    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.first, &b.count, &b.inertia, &b.omega).into_par_iter().for_each(
+        |(f, t, u, m, first, count, inertia, omega)| {
+            let mut fs = scale(gravity, *m);
+            let mut ts = ZERO;
+            let mut roll = ZERO;
+            let mut us = 0.0;
+            for s in *first as usize..(*first + *count) as usize {
+                for k in nl.start[s] as usize..nl.start[s + 1] as usize {
+                    fs = add(fs, po[k].force);
+                    ts = add(ts, po[k].torque_i);
+                    roll = add(roll, po[k].rolling_i);
+                    us += po[k].energy_i;
+                }
+                for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
+                    let k = nl.rslot[r] as usize;
+                    fs = sub(fs, po[k].force);
+                    ts = add(ts, po[k].torque_j);
+                    roll = add(roll, po[k].rolling_j);
+                    us += po[k].energy_j;
+                }
+                for c in &wc[s] {
+                    fs = add(fs, c.force);
+                    ts = add(ts, c.torque_body);
+                    roll = add(roll, c.rolling);
+                    us += c.energy;
+                }
             }
-            for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
-                let k = nl.rslot[r] as usize;
-                fs = sub(fs, po[k].force);
-                ts = add(ts, po[k].torque_j);
-                us += po[k].energy_j;
+            let roll_mag = norm(roll);
+            if roll_mag > 0.0 {
+                let brake = min3(*inertia) * norm(*omega) / dt;
+                ts = add(ts, scale(roll, roll_mag.min(brake) / roll_mag));
             }
-            for c in &wc[s] {
-                fs = add(fs, c.force);
-                ts = add(ts, c.torque_body);
-                us += c.energy;
-            }
-        }
-        *f = fs;
-        *t = ts;
-        *u = us;
-    });
+            *f = fs;
+            *t = ts;
+            *u = us;
+        },
+    );
     for w in walls.iter_mut() {
         w.force = ZERO;
         w.torque = ZERO;
@@ -287,6 +319,18 @@ pub(crate) fn gather(
             w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
         }
     }
+}
+
+/// 1/m + |ρ × d|²/I of a body (smallest principal moment I) for a unit force along d at lever ρ.
+#[inline]
+fn inv_mass_at(m: f64, i_min: f64, rho: Vec3, d: Vec3) -> f64 {
+    1.0 / m + norm2(cross(rho, d)) / i_min
+}
+
+/// The same for a force in the tangent plane: the lever is then perpendicular, |ρ|²/I.
+#[inline]
+fn inv_mass_tangential(m: f64, i_min: f64, rho: Vec3) -> f64 {
+    1.0 / m + norm2(rho) / i_min
 }
 
 #[inline]

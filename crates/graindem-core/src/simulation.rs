@@ -22,6 +22,11 @@ use crate::state::{BodySpec, ParticleState};
 
 /// Default time step as a fraction of the smallest Rayleigh time.
 pub const DEFAULT_RAYLEIGH_FRACTION: f64 = 0.2;
+/// The same when multi-sphere clumps are present. A thin clump pressed by many contacts at once
+/// (a grain between plates: 10 sphere–plate contacts act on its spin about the long axis) has
+/// a stiff, strongly damped rotational mode; at 20 % a 5-sphere wheat grain starts to spin up
+/// numerically near 50 N, at 10 % it stays still beyond 500 N (measured).
+pub const DEFAULT_RAYLEIGH_FRACTION_CLUMPS: f64 = 0.1;
 /// Rebuilds between spatial reorderings of the particle arrays.
 const REORDER_EVERY: u64 = 16;
 
@@ -243,7 +248,7 @@ impl Simulation {
         self.rebuild_requested = true;
         self.forces_valid = false;
         if !self.dt_user {
-            self.dt = DEFAULT_RAYLEIGH_FRACTION * self.rayleigh_time();
+            self.dt = self.default_dt();
         }
         id
     }
@@ -273,6 +278,13 @@ impl Simulation {
         self.dt
     }
 
+    /// 20 % of the smallest Rayleigh time, 10 % when clumps are present.
+    pub fn default_dt(&self) -> f64 {
+        let clumps = self.particles.bodies.count.iter().any(|&c| c > 1);
+        let f = if clumps { DEFAULT_RAYLEIGH_FRACTION_CLUMPS } else { DEFAULT_RAYLEIGH_FRACTION };
+        f * self.rayleigh_time()
+    }
+
     pub fn set_dt(&mut self, dt: f64) -> Result<(), SimError> {
         let tr = self.rayleigh_time();
         if !(dt > 0.0) || !dt.is_finite() {
@@ -281,7 +293,7 @@ impl Simulation {
         if dt > tr {
             return Err(SimError::InvalidInput(format!(
                 "dt = {dt:.4e} s is above the Rayleigh time {tr:.4e} s of the smallest sphere; allowed: (0, {tr:.4e}] s, default {:.4e} s",
-                DEFAULT_RAYLEIGH_FRACTION * tr
+                self.default_dt()
             )));
         }
         self.dt = dt;
@@ -519,6 +531,7 @@ impl Simulation {
         }
         forces::gather(
             self.gravity,
+            self.dt,
             &self.nlist,
             &self.pair_out,
             &self.wall_contacts,

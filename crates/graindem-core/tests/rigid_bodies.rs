@@ -168,3 +168,35 @@ fn unsafe_steps_are_refused_or_stopped() {
     let err = s2.run(1, |_, _| true).unwrap_err().to_string();
     assert!(err.contains("overlap") && err.contains("body ids 0 and 1") && err.contains("step"), "{err}");
 }
+
+/// Regression: a 5-sphere wheat grain squeezed between plates at the default step spun up about
+/// its long axis (10 dashpots on one low-inertia mode) and the plate forces stopped balancing.
+/// Up to 500 N it must stay still, with equal and opposite plate loads.
+#[test]
+fn clump_between_plates_does_not_spin_up() {
+    let grain = [
+        [-0.00194935, 0.0, 0.0, 0.00122565],
+        [-0.000974676, 0.0, 0.0, 0.00147779],
+        [0.0, 0.0, 0.0, 0.00155277],
+        [0.000974676, 0.0, 0.0, 0.00147779],
+        [0.00194935, 0.0, 0.0, 0.00122565],
+    ];
+    let props = union_mass_properties(&grain, 200).unwrap();
+    let mut sim = Simulation::new([0.0, 0.0, -9.81], 1).unwrap();
+    let m = sim.add_material(Material::new("wheat", 3050.0, 6.484e7, 0.42).unwrap()).unwrap();
+    let iron = sim.add_material(Material::new("iron", 7500.0, 4.5e10, 0.25).unwrap()).unwrap();
+    sim.set_interaction(m, iron, Interaction::new(0.399, 0.426, 0.179, RollingModel::Cdt, 0.0).unwrap()).unwrap();
+    let t = 0.00155277;
+    sim.add_clump(&grain, &props, [0.0, 0.0, t], QUAT_IDENTITY, m, ZERO, ZERO).unwrap();
+    let bottom = sim.add_wall(WallShape::Plane(Plane { point: ZERO, normal: [0.0, 0.0, 1.0] }), iron).unwrap();
+    let top = sim.add_wall(WallShape::Plane(Plane { point: [0.0, 0.0, 2.0 * t + 2e-5], normal: [0.0, 0.0, -1.0] }), iron).unwrap();
+    sim.wall_mut(top).unwrap().motion.velocity = graindem_core::geometry::Velocity::Constant([0.0, 0.0, -0.025]);
+    sim.max_overlap_fraction = 0.9;
+    while sim.walls[top as usize].force[2] < 500.0 {
+        sim.run(100, |_, _| true).unwrap();
+        let w = norm(sim.particles.bodies.omega[0]);
+        assert!(w < 1.0, "spin {w} rad/s at {} N", sim.walls[top as usize].force[2]);
+        let (ft, fb) = (sim.walls[top as usize].force[2], sim.walls[bottom as usize].force[2]);
+        assert!((ft + fb).abs() < 0.01 * ft.abs() + 0.01, "plate loads {ft} and {fb} do not balance");
+    }
+}

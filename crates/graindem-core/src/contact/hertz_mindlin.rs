@@ -41,7 +41,7 @@ pub fn normal_tangential(k: &ContactKinematics, p: &PairParams, h: &mut ContactH
     }
     axpy(&mut xi, dt, vt);
     let st = 8.0 * p.g_star * sqrt_rd;
-    let ct = DASHPOT * p.damping * (st * p.m_star).sqrt();
+    let ct = DASHPOT * p.damping * (st * p.m_star_t).sqrt();
     let mut ft = add(scale(xi, -st), scale(vt, -ct));
     let ft_max = p.friction * fn_total;
     let ft_mag2 = norm2(ft);

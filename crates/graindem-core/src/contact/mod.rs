@@ -27,7 +27,13 @@ pub struct PairParams {
     pub e_star: f64,
     pub g_star: f64,
     pub r_star: f64,
+    /// Effective masses of the contact point along the normal and in the tangent plane:
+    /// 1/m* = Σ (1/m + |ρ × d|²/I) over the bodies, ρ the lever from the centre of mass. For
+    /// spheres the normal one is EDEM's m* (ρ ∥ n); rotation enters where it moves the point,
+    /// which keeps the dashpots of a thin clump with many contacts within the explicit
+    /// integrator's stability bound.
     pub m_star: f64,
+    pub m_star_t: f64,
     /// Dashpot coefficient (≥ 0) giving the pair's restitution.
     pub damping: f64,
     pub friction: f64,
@@ -37,8 +43,6 @@ pub struct PairParams {
     /// Lever arms of the constant rolling torque on each body (EDEM: distance from centre to contact).
     pub lever_i: f64,
     pub lever_j: f64,
-    /// Inertia limiting the constant rolling torque so it cannot reverse rolling within one step.
-    pub rolling_inertia: f64,
     /// Rolling inertia about the contact point (EPSD dashpot, Ai et al. 2011).
     pub rolling_inertia_contact: f64,
 }
@@ -89,12 +93,15 @@ impl MaterialPair {
     }
 }
 
-/// Output of a contact law: force on the first body and rolling torques on both.
+/// Output of a contact law: force on the first body and rolling torques on both. Constant
+/// (type A) rolling torques are kept apart: they are limited per body, over all its contacts,
+/// so together they only brake the rotation (see `forces::gather`).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ContactForce {
     pub force: Vec3,
     pub torque_i: Vec3,
     pub torque_j: Vec3,
+    pub constant_torque: bool,
     pub normal_force: f64,
 }
 
@@ -122,5 +129,11 @@ pub fn strain_energy(p: &PairParams, overlap: f64, h: &ContactHistory) -> (f64, 
 pub fn contact_force(k: &ContactKinematics, p: &PairParams, h: &mut ContactHistory, dt: f64) -> ContactForce {
     let hm = hertz_mindlin::normal_tangential(k, p, h, dt);
     let (ti, tj) = rolling::rolling_torque(k, p, h, hm.normal_force, hm.normal_stiffness, dt);
-    ContactForce { force: hm.force, torque_i: ti, torque_j: tj, normal_force: hm.normal_force }
+    ContactForce {
+        force: hm.force,
+        torque_i: ti,
+        torque_j: tj,
+        constant_torque: p.rolling_model == RollingModel::Cdt,
+        normal_force: hm.normal_force,
+    }
 }

@@ -25,10 +25,8 @@ pub fn rolling_torque(
             if wmag == 0.0 || normal_force == 0.0 {
                 return (ZERO, ZERO);
             }
-            // Capped so that one step cannot reverse the rolling: the torque only brakes.
-            let brake = p.rolling_inertia * wmag / dt;
-            let mi = (p.rolling_friction * normal_force * p.lever_i).min(brake);
-            let mj = (p.rolling_friction * normal_force * p.lever_j).min(brake);
+            let mi = p.rolling_friction * normal_force * p.lever_i;
+            let mj = p.rolling_friction * normal_force * p.lever_j;
             let u = scale(w, 1.0 / wmag);
             (scale(u, -mi), scale(u, mj))
         }

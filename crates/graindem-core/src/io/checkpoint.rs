@@ -9,7 +9,8 @@ use crate::error::SimError;
 use crate::simulation::Simulation;
 
 pub const FORMAT: &str = "graindem-checkpoint";
-pub const FORMAT_VERSION: u32 = 1;
+/// Raised whenever the stored state changes shape; older files are refused with a message.
+pub const FORMAT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
@@ -34,16 +35,27 @@ pub fn save(sim: &Simulation, path: &Path) -> Result<(), SimError> {
 
 pub fn load(path: &Path) -> Result<Simulation, SimError> {
     let bytes = std::fs::read(path).map_err(|e| SimError::Io(format!("{}: {e}", path.display())))?;
-    let ck: Checkpoint = ciborium::from_reader(&bytes[..])
+    // The header is read on its own first, so an old or foreign file gets a clear message.
+    #[derive(Deserialize)]
+    struct Header {
+        format: String,
+        format_version: u32,
+        graindem_version: String,
+    }
+    let h: Header = ciborium::from_reader(&bytes[..])
         .map_err(|e| SimError::Io(format!("{}: not a graindem checkpoint ({e})", path.display())))?;
-    if ck.format != FORMAT || ck.format_version != FORMAT_VERSION {
+    if h.format != FORMAT || h.format_version != FORMAT_VERSION {
         return Err(SimError::Io(format!(
-            "{}: format '{}' version {} is not readable by this graindem (expects '{FORMAT}' version {FORMAT_VERSION})",
+            "{}: format '{}' version {} (written by graindem {}) is not readable by graindem {} (expects '{FORMAT}' version {FORMAT_VERSION})",
             path.display(),
-            ck.format,
-            ck.format_version
+            h.format,
+            h.format_version,
+            h.graindem_version,
+            crate::VERSION
         )));
     }
+    let ck: Checkpoint = ciborium::from_reader(&bytes[..])
+        .map_err(|e| SimError::Io(format!("{}: damaged graindem checkpoint ({e})", path.display())))?;
     let mut sim = ck.simulation;
     sim.after_load();
     Ok(sim)
