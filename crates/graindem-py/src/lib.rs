@@ -205,25 +205,30 @@ impl PySimulation {
     }
 
     /// Advance `steps` steps, calling `callback(steps_done)` every `every` steps (GIL released
-    /// in between); the callback may return False to stop. Ctrl-C stops between chunks.
+    /// in between); the callback may read the simulation and may return False to stop. Ctrl-C
+    /// stops between chunks.
     #[pyo3(signature = (steps, callback=None, every=1000))]
-    fn run(&mut self, py: Python<'_>, steps: u64, callback: Option<PyObject>, every: u64) -> PyResult<u64> {
+    fn run(slf: &Bound<'_, Self>, steps: u64, callback: Option<PyObject>, every: u64) -> PyResult<u64> {
+        let py = slf.py();
         let every = every.max(1);
         let mut done = 0u64;
         while done < steps {
             let chunk = every.min(steps - done);
-            let sim = &mut self.sim;
-            let pool = &self.pool;
-            let r = py.allow_threads(|| match pool {
-                Some(p) => p.install(|| sim.run(chunk, |_, _| true)),
-                None => sim.run(chunk, |_, _| true),
-            });
-            r.map_err(to_py)?;
+            {
+                // Borrowed only for the chunk, so the callback can read the simulation.
+                let mut this = slf.borrow_mut();
+                let PySimulation { sim, pool, .. } = &mut *this;
+                let r = py.allow_threads(|| match pool {
+                    Some(p) => p.install(|| sim.run(chunk, |_, _| true)),
+                    None => sim.run(chunk, |_, _| true),
+                });
+                r.map_err(to_py)?;
+            }
             done += chunk;
             py.check_signals()?;
             if let Some(cb) = &callback {
                 let go = cb.call1(py, (done,))?;
-                if go.bind(py).is_truthy()? == false && !go.is_none(py) {
+                if !go.is_none(py) && !go.bind(py).is_truthy()? {
                     break;
                 }
             }
