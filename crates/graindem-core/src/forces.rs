@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
 use crate::geometry::{Wall, WallHit};
+use crate::material::RollingModel;
 use crate::math::*;
 use crate::neighbor::NeighborList;
 use crate::state::{Bodies, Spheres};
@@ -114,7 +115,11 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_d
         rolling_damping: mp.rolling_damping,
         lever_i: ri,
         lever_j: rj,
-        rolling_inertia_contact: 1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj)),
+        rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd {
+            1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj))
+        } else {
+            0.0
+        },
     };
     let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
     let f = contact_force(&k, &p, h, ctx.dt);
