@@ -52,3 +52,26 @@ def test_run_folder(tmp_path):
     check_mass(r, mass=4.5e-3)   # quick 0.5: half the mass
     for name in ("run.json", "result.json", "timeseries.csv", "side_view.png", "surface_profiles.csv"):
         assert (tmp_path / name).is_file()
+
+
+def test_fill_places_wheat_grains_without_overlaps():
+    # the engine's own orientations rebuild the spheres, so this also pins the quaternion convention
+    import numpy as np
+
+    import graindem as gd
+    from graindem.experiments import repose
+    from graindem.experiments.grains import GrainFactory
+    from graindem.experiments.physics import read_physics
+
+    cfg = {**spheres(0.3, 0.1), "grains": {"spheres_per_grain": 3}}
+    factory = GrainFactory(cfg)
+    p = repose._read(cfg, factory.max_length())
+    physics = read_physics(cfg)
+    sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=0)
+    ids, *_ = repose._fill(sim, factory, np.random.default_rng(0), p, physics.wheat, 0.0)
+    world = [g.spheres_at(c, q) for g, c, q in zip(factory.made, sim.positions(), sim.orientations())]
+    owner = np.concatenate([[k] * len(w) for k, w in enumerate(world)])
+    s = np.vstack(world)
+    gap = np.linalg.norm(s[:, None, :3] - s[None, :, :3], axis=2) - s[:, None, 3] - s[None, :, 3]
+    other = owner[:, None] != owner[None, :]
+    assert len(ids) == len(factory.made) > 20 and gap[other].min() > -1e-12

@@ -2,8 +2,7 @@
 
 One grain lies flat on a plate (long axis along x, thickness vertical) and an indenter, a flat
 platen or a cylinder lying across the grain (axis y), starts `gap` above it and moves down at
-the set speed (15 mm/min) for `duration` (Table 8: 10.2 s). The force on the grain is sampled every `sample_interval` of loading, as the instrument logs it (read on the plate, where
-it equals the indenter's quasi-statically); the
+the set speed (15 mm/min) for `duration` (Table 8: 10.2 s). The force on the indenter is sampled every `sample_interval` of loading, as the instrument logs it; the
 displacement is the indenter travel beyond first geometric contact (an analyser zeroes at a
 trigger force instead; the two differ by the µm the trigger force takes).
 
@@ -150,8 +149,8 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     grain = factory.next(rng)
     gid = grain.add(sim, (0.0, 0.0, grain.half_thickness), physics.wheat)
     created = float(sim.masses().sum())
-    plate = sim.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), physics.wall)
-    _add_indenter(sim, p, 2.0 * grain.half_thickness, physics.wall)
+    sim.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), physics.wall)
+    indenter = _add_indenter(sim, p, 2.0 * grain.half_thickness, physics.wall)
     setup_output(sim, output, folder)
 
     speed = p["speed"] * p["speed_scale"]
@@ -160,9 +159,7 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
 
     def sample(s):
         t = s.time / p["speed_scale"]           # instrument time at the nominal speed
-        # read on the plate (the load cell under the sample): the indenter's own reading loses
-        # contacts of a 5-sphere clump once several spheres touch it (engine issue, see report)
-        f = max(0.0, -float(plate.force[2]))
+        f = max(0.0, float(indenter.force[2]))   # the grain pushes the indenter up
         series["time_s"].append(t)
         series["displacement_m"].append(speed * s.time - p["gap"])
         series["force_N"].append(f)

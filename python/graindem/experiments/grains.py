@@ -21,7 +21,8 @@ import numpy as np
 import graindem as gd
 from graindem.experiments.config import Field, read_section
 
-__all__ = ["PAPER_SIZE_CLASSES", "GRAIN_FIELDS", "Grain", "GrainFactory", "random_orientations"]
+__all__ = ["PAPER_SIZE_CLASSES", "GRAIN_FIELDS", "Grain", "GrainFactory", "random_orientations",
+           "rotation_matrix"]
 
 # Table 6: (length, SD, width, SD, thickness, SD) in mm and the share of the batch (12, 22, 26, 20 of 80)
 PAPER_SIZE_CLASSES = (
@@ -55,10 +56,26 @@ class Grain:
     def fit(self):
         return None if self.clump is None else self.clump.fit
 
+    def spheres_at(self, center, orientation) -> np.ndarray:
+        """World (x, y, z, r) of its spheres at `center` and unit quaternion (w, x, y, z). The
+        ellipsoid clumps are symmetric about their centre of mass, so body frame = clump frame."""
+        if self.clump is None:
+            return np.array([[*center, self.radius]])
+        local = self.clump.spheres
+        return np.column_stack([np.asarray(center) + local[:, :3] @ rotation_matrix(orientation).T, local[:, 3]])
+
     def add(self, sim: gd.Simulation, center, material: gd.Material, orientation=(1.0, 0.0, 0.0, 0.0)) -> int:
         if self.clump is None:
             return sim.add_sphere(center=center, radius=self.radius, material=material)
         return sim.add_clump(self.clump, center=center, orientation=orientation, material=material)
+
+
+def rotation_matrix(q) -> np.ndarray:
+    """The rotation of the unit quaternion q = (w, x, y, z)."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def random_orientations(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -107,6 +124,15 @@ class GrainFactory:
             grain = self._wheat(length, width, thickness)
         self.made.append(grain)
         return grain
+
+    def max_length(self) -> float:
+        """The longest grain this factory can make (m): Table 6 samples are truncated at 2 SD."""
+        c = self.cfg
+        if c["shape"] == "sphere":
+            return c["diameter"]
+        if c["sizes"] == "alike":
+            return c["length"]
+        return 1e-3 * max(k[0] + 2.0 * k[1] for k in PAPER_SIZE_CLASSES)
 
     def fit_summary(self) -> dict | None:
         """Mean and worst signed relative errors of volume and extents over the grains made."""

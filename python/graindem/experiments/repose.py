@@ -2,14 +2,21 @@
 
 Geometry (x along the boxes, y across, z up): the upper box [0, Lu] × [0, D] has a floor with
 a discharge slot [Lu − S, Lu] at its right end, closed by a baffle; the lower box [Lu − Ll, Lu]
-sits under it, right walls aligned. Grains start on a loose lattice in the upper box (spacing
-1.15 × the grain's bounding diameter, so no two overlap whatever their random orientation),
-fall and settle until the kinetic energy is below ½·M·v_rest²; the baffle then slides out
-along +y at the set speed and is removed once clear; the grains flow until the kinetic energy
-is below the same threshold. Two piles remain: the slope left in the upper box (falling to the
-slot) and the heap in the lower box (against its right wall).
+sits under it, right walls aligned. Grains are inserted at random places and orientations in a
+column over the upper floor, none overlapping (`_fill`), fall and settle until the kinetic energy
+is below ½·M·v_rest²; the baffle then slides out along +y at the set speed and is removed once
+clear; the grains flow until the kinetic energy is below the same threshold. Two piles remain:
+the slope left in the upper box (falling to the slot) and the heap in the lower box (against its
+right wall). The default boxes hold the paper's 50 g (~500 grains at Table 7's density) ~17 mm
+deep over a 31 mm upper floor, so the upper pile is a wedge from the left wall to the slot.
 
-Angle of each pile: its free surface is the height of the highest grain centre in bins one
+Quick runs (quick = s): s of the mass in boxes whose every dimension is scaled by s^(1/3), so the
+bed's height-to-length ratio and the piles' shapes are kept; the depth and the slot are kept at
+least 2.5 grain lengths so grains still pass without arching. At s = 0.3 (150 grains) the piles
+span only 3-6 grain lengths and the packing decides their angle by ±5° from seed to seed: quick
+angles show the procedure working, not the contact parameters' effect.
+
+Angle of each pile: its free surface is the height of the highest grain centre in bins half a
 grain length wide (empty bins at floor level); a straight line is fitted to the bins between
 15 % and 85 % of the surface's relief, leaving out the rounded crest and the toe. A pile with a
 relief under two grain thicknesses is flat and fitted over all bins. The uncertainty is the
@@ -33,12 +40,12 @@ __all__ = ["FIELDS", "run", "pile_angle"]
 
 FIELDS = {
     "mass": Field(dimension="mass", unit="g", min=1e-5, max=10.0, min_exclusive=True, default=0.05),
-    "upper_length": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.10),
-    "lower_length": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.10),
-    "depth": Field(dimension="length", unit="mm", min=2e-3, max=2.0, default=0.025),
-    "upper_height": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.06),
+    "upper_length": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.055),
+    "lower_length": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.08),
+    "depth": Field(dimension="length", unit="mm", min=2e-3, max=2.0, default=0.024),
+    "upper_height": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.05),
     "lower_height": Field(dimension="length", unit="mm", min=5e-3, max=2.0, default=0.05),
-    "opening": Field(dimension="length", unit="mm", min=1e-3, max=2.0, default=0.025),
+    "opening": Field(dimension="length", unit="mm", min=1e-3, max=2.0, default=0.024),
     "baffle_speed": Field(dimension="speed", unit="m/s", min=1e-3, max=100.0, default=1.0),
     "rest_speed": Field(dimension="speed", unit="mm/s", min=1e-6, max=10.0, default=5e-3,
                         help="at rest when kinetic energy < ½ M v², v this speed"),
@@ -47,16 +54,23 @@ FIELDS = {
     "min_flow_time": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.1),
     "check_interval": Field(dimension="time", unit="ms", min=1e-5, max=1.0, default=5e-3),
 }
-QUICK_DEFAULT = 0.2   # quick: 20 % of the mass, box lengths × √0.2 (fill height and pile shape alike)
+_FILL_FRACTION = 0.2   # solid fraction the insertion column starts at (loose random packing ~0.6)
+_TRIES = 50            # insertion tries before the column grows by 10 %
+QUICK_DEFAULT = 0.3   # quick: 30 % of the mass in boxes scaled by 0.3^(1/3) = 0.67 (module doc)
+_MIN_PASSAGE = 2.5    # grain lengths: the narrowest depth and slot quick scaling makes (grains must not arch)
+_SCALED = ("upper_length", "lower_length", "depth", "upper_height", "lower_height", "opening")
 
 
-def _read(config: dict) -> dict:
+def _read(config: dict, grain_length: float) -> dict:
     known_sections(config, SECTIONS | {"repose", "grains", "output"})
     p = read_section(config, "repose", FIELDS)
     s = quick_scale(config, QUICK_DEFAULT)
     p["mass"] *= s
-    p["upper_length"] *= math.sqrt(s)
-    p["lower_length"] *= math.sqrt(s)
+    # every box dimension by s^(1/3): the bed's height-to-length ratio and so the piles' shapes stay
+    for name in _SCALED:
+        p[name] *= s ** (1.0 / 3.0)
+    for name in ("depth", "opening"):
+        p[name] = max(p[name], min(_MIN_PASSAGE * grain_length, p[name] / s ** (1.0 / 3.0)))
     p["quick_scale"] = s
     if p["opening"] >= p["upper_length"]:
         raise ValueError(f"repose.opening = {p['opening'] * 1e3:g} mm must be shorter than repose.upper_length "
@@ -67,32 +81,44 @@ def _read(config: dict) -> dict:
 
 
 def _fill(sim, factory, rng, p, material, floor_z):
-    """Lattice of grains over the upper floor until the mass is reached; returns ids, top z."""
+    """Grains dropped into the upper box at random places and orientations, none overlapping.
+
+    Random sequential insertion: each grain is tried at random positions in a column over the
+    floor, sphere by sphere against those placed, and the column grows when a grain finds no room
+    in `_TRIES` tries. This packs ~3x denser than a lattice of bounding spheres, so the bed falls
+    less far and settles sooner. Returns ids, the top of the column, grain length and thickness."""
     grains, mass = [], 0.0
     while mass < p["mass"]:
         g = factory.next(rng)
         grains.append(g)
         mass += g.volume * material.density
-    spacing = 1.15 * 2.0 * max(g.radius for g in grains)
-    nx = int((p["upper_length"] - spacing) // spacing) + 1
-    ny = int((p["depth"] - spacing) // spacing) + 1
-    if nx < 1 or ny < 1:
+    reach = max(g.radius for g in grains)
+    lo = np.array([reach, reach, floor_z + reach])
+    span = np.array([p["upper_length"], p["depth"], 0.0]) - 2.0 * reach
+    if (span[:2] <= 0).any():
         raise ValueError(f"repose: the upper box ({p['upper_length'] * 1e3:g} × {p['depth'] * 1e3:g} mm) is "
-                         f"narrower than one grain slot ({spacing * 1e3:.2g} mm)")
-    x0 = 0.5 * (p["upper_length"] - (nx - 1) * spacing)
-    y0 = 0.5 * (p["depth"] - (ny - 1) * spacing)
+                         f"narrower than one grain ({2e3 * reach:.3g} mm long)")
+    volume = sum(g.volume for g in grains)
+    span[2] = volume / (_FILL_FRACTION * p["upper_length"] * p["depth"])
     q = random_orientations(rng, len(grains))
+    placed = np.empty((0, 4))
     ids = []
     for k, g in enumerate(grains):
-        layer, cell = divmod(k, nx * ny)
-        j, i = divmod(cell, nx)
-        # jitter inside the cell breaks the lattice symmetry (spheres would stack in columns)
-        jitter = (rng.random(3) - 0.5) * (spacing - 2.0 * g.radius) * 0.9
-        centre = (x0 + i * spacing + jitter[0], y0 + j * spacing + jitter[1],
-                  floor_z + 0.5 * spacing + layer * spacing + jitter[2])
-        ids.append(g.add(sim, centre, material, tuple(q[k])))
-    top = floor_z + (len(grains) // (nx * ny) + 1) * spacing
-    return np.array(ids), top, 2.0 * max(g.radius for g in grains), 2.0 * max(g.half_thickness for g in grains)
+        for attempt in range(_TRIES * 10):
+            if attempt and attempt % _TRIES == 0:
+                span[2] *= 1.1
+            centre = lo + rng.random(3) * span
+            spheres = g.spheres_at(centre, q[k])
+            gap = np.linalg.norm(spheres[:, None, :3] - placed[None, :, :3], axis=2) \
+                - spheres[:, None, 3] - placed[None, :, 3]
+            if not (gap < 0).any():
+                break
+        else:
+            raise ValueError(f"repose: no room for grain {k + 1} of {len(grains)} in the upper box")
+        placed = np.vstack([placed, spheres])
+        ids.append(g.add(sim, tuple(centre), material, tuple(q[k])))
+    top = float((placed[:, 2] + placed[:, 3]).max())
+    return np.array(ids), top, 2.0 * reach, 2.0 * max(g.half_thickness for g in grains)
 
 
 def pile_angle(x, z, lo, hi, floor, bin_width, thickness) -> dict:
@@ -132,9 +158,10 @@ def _figure(p, x, z, r, piles, floor_z):
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.scatter(x * 1e3, z * 1e3, s=(r * 1e3) ** 2 * 6, c="tan", edgecolors="k", linewidths=0.2)
     k = 1e3
-    ax.plot([0, 0, lu - s], [floor_z * k + p["upper_height"] * k, floor_z * k, floor_z * k], "k-")
-    ax.plot([lu, lu], [0, floor_z * k + p["upper_height"] * k], "k-")
-    ax.plot([lu - ll, lu - ll, lu], [p["lower_height"] * k, 0, 0], "k-")
+    top = floor_z + p["upper_height"]
+    ax.plot([0, 0, (lu - s) * k], [top * k, floor_z * k, floor_z * k], "k-")
+    ax.plot([lu * k, lu * k], [0, top * k], "k-")
+    ax.plot([(lu - ll) * k, (lu - ll) * k, lu * k], [p["lower_height"] * k, 0, 0], "k-")
     for name, pile in piles.items():
         xs = pile["bins_x"][pile["used"]]
         ax.plot(pile["bins_x"] * k, pile["bins_z"] * k, ".", color="0.4", ms=3)
@@ -148,9 +175,9 @@ def _figure(p, x, z, r, piles, floor_z):
 
 
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
-    p = _read(config)
-    physics = read_physics(config)
     factory = GrainFactory(config)
+    p = _read(config, factory.max_length())
+    physics = read_physics(config)
     output = read_output(config)
     if folder is not None:
         folder.record_parameters({"repose": p, "grains": factory.cfg, "output": output,
@@ -172,6 +199,10 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     sim.add_box((lu - ll, 0.0, 0.0), (lu, depth, p["lower_height"]), wall, open_faces=("+z",))
     # catches grains that leave the boxes, so they are counted instead of falling forever
     sim.add_plane((0.0, 0.0, -0.05), (0.0, 0.0, 1.0), wall)
+    # The engine's default with clumps is 10 % of the Rayleigh time, for clumps pressed by many
+    # contacts at once (between plates); a gravity-driven pile never loads a grain like that,
+    # and 20 % is stable here and twice as fast.
+    sim.dt = 0.2 * sim.rayleigh_time()
     setup_output(sim, output, folder)
 
     series = {"time_s": [], "kinetic_energy_J": [], "phase": []}
@@ -215,9 +246,10 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     if abs(balance) > 1e-9 * created:
         raise gd.SimulationError(f"repose: mass not conserved: {balance:.3e} kg of {created:.3e} kg unaccounted")
     base = 0.5 * grain_thickness
+    bins = 0.5 * grain_length   # about a grain's width: the finest bins that each hold a surface grain
     piles = {
-        "upper": pile_angle(x[upper], z[upper], 0.0, lu - s, floor_z + base, grain_length, grain_thickness),
-        "lower": pile_angle(x[lower], z[lower], lu - ll, lu, base, grain_length, grain_thickness),
+        "upper": pile_angle(x[upper], z[upper], 0.0, lu - s, floor_z + base, bins, grain_thickness),
+        "lower": pile_angle(x[lower], z[lower], lu - ll, lu, base, bins, grain_thickness),
     }
     angles = [piles[k]["angle_deg"] for k in ("upper", "lower")]
     result = {

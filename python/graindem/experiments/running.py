@@ -31,8 +31,8 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
               progress: bool = False, label: str = "run") -> bool:
     """Run for up to `duration` s; every `interval` s call sample(sim), then stop(sim).
 
-    Runs in chunks of `interval` rather than through run(callback=...): the engine refuses to be
-    read (positions, time, ...) from inside its own callback. Returns True when stop() ended it."""
+    Runs in chunks of `interval` steps, each one engine call, and reads the simulation between
+    them. Returns True when stop() ended it."""
     every = max(1, int(round(interval / sim.dt)))
     total = max(1, int(round(duration / sim.dt)))
     bar = Progress(total, label) if progress else None
