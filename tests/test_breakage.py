@@ -207,3 +207,21 @@ def test_size_distribution_counts_fragments_and_fines_by_mass():
     assert sim.size_distribution([4.01e-3])[0] == pytest.approx(1.0)
     # Nothing but fines lies below d_min.
     assert sim.size_distribution([0.29e-3])[0] == pytest.approx(sim.fines_mass / total)
+
+
+@pytest.mark.parametrize("t10_max", [math.inf, 0.01])
+def test_breakage_t10_follows_eq9_with_its_cap(t10_max):
+    mat = wheat(t10_max=t10_max)
+    sim = gd.Simulation(gravity=(0, 0, 0), seed=3)
+    sim.set_interaction(mat, STEEL, restitution=0.5, friction=0.3)
+    sim.add_sphere((0, 0, R), R, mat)
+    sim.add_plane((0, 0, 0), (0, 0, 1), STEEL)
+    top = sim.add_plane((0, 0, 2 * R), (0, 0, -1), STEEL)
+    top.velocity = (0, 0, -0.01)
+    while len(sim._core.breakage_events()) == 0 and sim.time < 1.0:
+        sim.run(steps=200)
+    ev = sim.breakage_events().iloc[0]
+    e50 = tavares.e50(ev.parent_diameter, 73.4, 5.34e-3, 12.63)
+    uncapped = 0.5 * (1 - math.exp(-0.1808 * ev.absorbed_energy / e50))
+    assert ev.t10 == pytest.approx(min(uncapped, t10_max), rel=1e-12)
+    assert ev.t10 == pytest.approx(tavares.t10(ev.absorbed_energy, e50, 0.5, 0.1808, t10_max), rel=1e-12)

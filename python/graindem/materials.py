@@ -13,7 +13,8 @@ class Tavares:
     gamma: damage coefficient · a, b: t10 parameters (a as a fraction, 0.50 = 50 %) ·
     e_max_ratio: Emax/E50 (inf = untruncated) · d_min: m, fragments below leave as fines ·
     e_min: J/kg, smaller stressing events are ignored · shear_fraction: share of tangential
-    work counted · kp_over_ks: stiffness ratio of the grain to the material e_inf was measured against.
+    work counted · kp_over_ks: stiffness ratio of the grain to the material e_inf was measured against ·
+    t10_max: cap on t10 (fraction; the paper's "Max t10" of 4.97 % is 0.0497; inf = none).
     """
 
     e_inf: float
@@ -28,6 +29,7 @@ class Tavares:
     e_min: float = 1e-4
     shear_fraction: float = 0.0
     kp_over_ks: float = 0.0
+    t10_max: float = math.inf
 
     def as_dict(self) -> dict:
         return asdict(self)

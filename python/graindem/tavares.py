@@ -124,14 +124,15 @@ def fracture_energy_after_impact(e_f, energy, gamma):
     return out if out.ndim else float(out)
 
 
-def t10(energy, e50, a, b):
-    """Eq 9: t10 = A [1 - exp(-b e*Ek / E50)], in the unit of A (fraction or percent).
+def t10(energy, e50, a, b, t10_max=float("inf")):
+    """Eq 9: t10 = A [1 - exp(-b e*Ek / E50)], in the unit of A (fraction or percent),
+    capped at t10_max (the paper's "Max t10"; same unit as A).
 
     energy is e*Ek in J/kg.
     """
     energy = np.asarray(energy, dtype=float)
     e50 = _positive("e50", e50)
-    out = a * (1.0 - np.exp(-b * energy / e50))
+    out = np.minimum(a * (1.0 - np.exp(-b * energy / e50)), t10_max)
     return out if np.ndim(out) else float(out)
 
 

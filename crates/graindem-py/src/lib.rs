@@ -73,6 +73,7 @@ impl PySimulation {
                 e_min: get("e_min")?,
                 shear_fraction: get("shear_fraction")?,
                 kp_over_ks: get("kp_over_ks")?,
+                t10_max: get("t10_max")?,
             });
         }
         self.sim.add_material(m).map_err(to_py)

@@ -31,6 +31,13 @@ pub struct TavaresParams {
     pub e_min: f64,
     pub shear_fraction: f64,
     pub kp_over_ks: f64,
+    /// Upper bound of t10 (fraction; the paper's "Max t10", EDEM's cap); infinite for none.
+    #[serde(default = "no_cap")]
+    pub t10_max: f64,
+}
+
+fn no_cap() -> f64 {
+    f64::INFINITY
 }
 
 impl TavaresParams {
@@ -52,6 +59,12 @@ impl TavaresParams {
         check_range("Tavares.e_min", self.e_min, 0.0, 1e9, "J/kg")?;
         check_range("Tavares.shear_fraction", self.shear_fraction, 0.0, 1.0, "")?;
         check_range("Tavares.kp_over_ks", self.kp_over_ks, 0.0, 1e6, "")?;
+        if !(self.t10_max > 0.0) {
+            return Err(SimError::InvalidInput(format!(
+                "Tavares.t10_max = {} must be > 0 (a fraction, 0.0497 for 4.97 %), or inf for no cap",
+                self.t10_max
+            )));
+        }
         Ok(())
     }
 }
@@ -76,9 +89,10 @@ impl TavaresParams {
         }
     }
 
-    /// t10 (fraction) after breaking with specific energy `e` (J/kg), Eq 9: A[1 − exp(−b·e/E50)].
+    /// t10 (fraction) after breaking with specific energy `e` (J/kg), Eq 9: A[1 − exp(−b·e/E50)],
+    /// capped at `t10_max`.
     pub fn t10(&self, d: f64, e: f64) -> f64 {
-        self.a * (1.0 - (-self.b * e / self.e50(d)).exp())
+        (self.a * (1.0 - (-self.b * e / self.e50(d)).exp())).min(self.t10_max)
     }
 }
 
