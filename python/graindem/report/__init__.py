@@ -4,6 +4,7 @@ from __future__ import annotations
 import shutil
 import time
 
+import numpy as np
 import pandas as pd
 
 from graindem.calibrate import figures as calfig
@@ -119,8 +120,22 @@ def _design(design, labels, doe):
             "; ".join(f"run {int(x.run)}: {x.error}" for _, x in failed.iterrows())) if len(failed) else \
         "All runs finished."
     return (_p(f"{len(design)} virtual angle-of-repose runs (Box–Behnken with centre replicates; each run its own "
-               f"seed). {note}")
+               f"seed). {note}") + _p(_resolution(design, labels))
             + table(design, ["run", *labels, "seed", "status", "angle_deg", "angle_uncertainty_deg", "wall_s"], 5))
+
+
+def _resolution(design, labels) -> str:
+    """Whether the design resolves the factors: its angle range against the centre replicates' scatter."""
+    done = design[design.status == "done"]
+    centre = done[np.all([np.isclose(done[k], design[k].median()) for k in labels], axis=0)]
+    if len(centre) < 2:
+        return "Fewer than two centre replicates finished: the packing scatter is unknown."
+    sd, span = float(centre.angle_deg.std(ddof=1)), float(np.ptp(done.angle_deg))
+    verdict = ("the factors' effect stands clear of the packing scatter" if span > 4.0 * sd else
+               "the packing scatter is comparable to the factors' effect, so the surface below does not resolve "
+               "the contact parameters (quick piles are too small: see graindem.experiments.repose)")
+    return (f"Centre replicates (packing only) scatter by SD {fmt(sd, 3)} deg; the design's angles span "
+            f"{fmt(float(done.angle_deg.min()))}–{fmt(float(done.angle_deg.max()))} deg: {verdict}.")
 
 
 def _surface_body(rsm):
