@@ -66,3 +66,14 @@ def test_comparison_metrics():
     assert same["rmse_N"] == pytest.approx(0.0, abs=1e-12) and same["r2"] == pytest.approx(1.0)
     off = compare_curves(x, 1.1 * f, x, f, p)
     assert off["peak_force_rel_error"] == pytest.approx(0.1) and off["fracture_energy_rel_error"] == pytest.approx(0.1)
+
+
+def test_pressing_on_after_fracture_keeps_the_fracture_result(broken):
+    # Crushing the fragments for 1.5 mm more must not change what was measured up to fracture
+    # (should the overlap guard stop the run there, the result records why instead of failing).
+    cfg = breakable(100)
+    cfg["compression"] = {**cfg["compression"], "post_fracture_travel": "1.5 mm"}
+    r = run_experiment("compression", cfg, seed=3)
+    assert r["fracture_energy_mJ"] == pytest.approx(broken[100]["fracture_energy_mJ"], rel=1e-9)
+    assert r["peak_force_N"] == pytest.approx(broken[100]["peak_force_N"], rel=1e-9)
+    assert r["mass_balance_kg"] == pytest.approx(0.0, abs=1e-12 * r["grain_mass_kg"])

@@ -180,8 +180,17 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
 
     if folder is not None:
         folder.on_interrupt.append(save_series)
-    run_until(sim, p["duration"] / p["speed_scale"], p["sample_interval"] / p["speed_scale"],
-              stop=stop, sample=sample, progress=progress, label="compression")
+    post_fracture_stop = None
+    try:
+        run_until(sim, p["duration"] / p["speed_scale"], p["sample_interval"] / p["speed_scale"],
+                  stop=stop, sample=sample, progress=progress, label="compression")
+    except gd.SimulationError as exc:
+        # Pressing on after fracture squeezes the small fragments (their mass sits in contact
+        # spheres smaller than their size) until the engine's overlap guard stops the run; the
+        # curve up to fracture is complete by then, so that ends the test rather than failing it.
+        if not len(sim.breakage_events()):
+            raise
+        post_fracture_stop = str(exc)
     save_series()
     disp, force = np.array(series["displacement_m"]), np.array(series["force_N"])
     keep = disp >= 0.0
@@ -203,6 +212,7 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
         "force_drop_without_breakage": drop_without_breakage,
         "stopped_at_max_force": bool(force.max() >= p["max_force"]),
         "breakage_events": int(len(events)),
+        "stopped_after_fracture_by": post_fracture_stop,
         "absorbed_at_fracture_J_per_kg": float(events["absorbed_energy"].iloc[0]) if len(events) else None,
         "grain_mass_kg": created,
         "grain_fracture_energy_J_per_kg": float(sim.fracture_energy([gid])[0]) if not len(events) else None,
