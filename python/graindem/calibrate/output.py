@@ -1,6 +1,7 @@
 """Atomic output files: write to a temporary file in the target folder, then rename."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -34,7 +35,9 @@ def atomic_write(path, write, mode: str = "w") -> Path:
 
 
 def to_jsonable(obj):
-    """numpy/pandas values to plain JSON types; non-finite floats become null."""
+    """numpy/pandas values and dataclasses to plain JSON types; non-finite floats become null."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return to_jsonable(dataclasses.asdict(obj))
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

@@ -7,55 +7,21 @@ file. run.json says "state": "running" until the end, then "complete"; Ctrl-C le
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
-import math
-import os
-import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from graindem.calibrate.output import atomic_write, to_jsonable
 
-__all__ = ["RunFolder", "input_hash", "jsonable"]
-
-
-def jsonable(obj):
-    """numpy scalars/arrays to Python, non-finite floats to None (JSON has no NaN or inf)."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return jsonable(dataclasses.asdict(obj))
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
+__all__ = ["RunFolder", "input_hash"]
 
 
 def input_hash(kind: str, config: dict, seed: int) -> str:
     """sha256 of what determines a run: kind, seed and the config (not where it was read from)."""
     body = {k: v for k, v in config.items() if not k.startswith("_")}
-    text = json.dumps({"kind": kind, "seed": int(seed), "config": jsonable(body)}, sort_keys=True)
+    text = json.dumps({"kind": kind, "seed": int(seed), "config": to_jsonable(body)}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class RunFolder:
@@ -97,7 +63,7 @@ class RunFolder:
 
     def record_parameters(self, parameters: dict) -> None:
         """The resolved parameters (SI) the run actually used."""
-        self._run["parameters"] = jsonable(parameters)
+        self._run["parameters"] = to_jsonable(parameters)
         self._write_run()
 
     def finish(self, result: dict) -> None:
@@ -110,20 +76,20 @@ class RunFolder:
         return self.path / name
 
     def write_json(self, name: str, obj) -> None:
-        text = json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n"
-        _atomic_write(self.file(name), lambda fh: fh.write(text.encode()))
+        text = json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n"
+        atomic_write(self.file(name), lambda fh: fh.write(text))
 
     def write_csv(self, name: str, columns: dict) -> None:
         """columns: {header: sequence}, all of one length."""
         import pandas as pd
 
         text = pd.DataFrame(columns).to_csv(index=False, lineterminator="\n")
-        _atomic_write(self.file(name), lambda fh: fh.write(text.encode()))
+        atomic_write(self.file(name), lambda fh: fh.write(text))
 
     def write_figure(self, name: str, fig) -> None:
         import matplotlib.pyplot as plt
 
-        _atomic_write(self.file(name), lambda fh: fig.savefig(fh, format="png", dpi=120, bbox_inches="tight"))
+        atomic_write(self.file(name), lambda fh: fig.savefig(fh, format="png", dpi=120, bbox_inches="tight"), mode="wb")
         plt.close(fig)
 
     def vtk_dir(self) -> Path:
