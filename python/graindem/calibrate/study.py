@@ -153,13 +153,7 @@ def _response_surface(study, rows, results, out, table2_mean):
 
     # Eq 15 coefficients (actual units) against the fit to Table 4
     eq15 = study.published["rsm_eq15"]
-    term_of = {"b0": "Intercept"}
-    for i, lab in enumerate(labels, start=1):
-        term_of[f"b{i}"] = lab
-        term_of[f"b{i}{i}"] = f"{lab}^2"
-    for i in range(1, len(labels) + 1):
-        for j in range(i + 1, len(labels) + 1):
-            term_of[f"b{i}{j}"] = f"{labels[i - 1]}:{labels[j - 1]}"
+    term_of = {"b0": "Intercept", **_quadratic_terms(labels, "b{i}", "b{i}{i}", "b{i}{j}")}
     for key, term in term_of.items():
         ours = fit.coefficients_actual[term]
         note = ""
@@ -176,13 +170,8 @@ def _response_surface(study, rows, results, out, table2_mean):
 
     # Table 5 ANOVA
     anova_keys = {"model": "Model", "residual": "Residual", "lack_of_fit": "Lack of fit",
-                  "pure_error": "Pure error", "total": "Total"}
-    for i, lab in enumerate(labels, start=1):
-        anova_keys[f"c{i}"] = lab
-        anova_keys[f"c{i}sq"] = f"{lab}^2"
-    for i in range(1, len(labels) + 1):
-        for j in range(i + 1, len(labels) + 1):
-            anova_keys[f"c{i}c{j}"] = f"{labels[i - 1]}:{labels[j - 1]}"
+                  "pure_error": "Pure error", "total": "Total",
+                  **_quadratic_terms(labels, "c{i}", "c{i}sq", "c{i}c{j}")}
     table5 = study.published["anova_table5"]
     literal = study.literals
     for key, source in anova_keys.items():
@@ -508,3 +497,16 @@ def run_study(folder, out=None) -> pd.DataFrame:
     output.write_json(out / "reproduction.json", {"meta": meta, "rows": table.to_dict(orient="records")})
     output.write_json(out / "results.json", {"meta": meta, **results})
     return table
+
+
+def _quadratic_terms(labels, linear: str, square: str, cross: str) -> dict:
+    """The paper's keys for the terms of a quadratic model (patterns in i, j, 1-based) -> the
+    fit's term names ("c1", "c1^2", "c1:c2")."""
+    terms = {}
+    for i, lab in enumerate(labels, start=1):
+        terms[linear.format(i=i)] = lab
+        terms[square.format(i=i)] = f"{lab}^2"
+    for i in range(1, len(labels) + 1):
+        for j in range(i + 1, len(labels) + 1):
+            terms[cross.format(i=i, j=j)] = f"{labels[i - 1]}:{labels[j - 1]}"
+    return terms
