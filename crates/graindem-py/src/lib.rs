@@ -37,6 +37,14 @@ impl PySimulation {
     fn index(&self, id: u64) -> PyResult<usize> {
         self.sim.body_index(id).ok_or_else(|| PyValueError::new_err(format!("no body with id {id}")))
     }
+    /// One value per id from a per-body array, through an id → index map built once.
+    fn per_body(&self, ids: &[u64], values: &[f64]) -> PyResult<Vec<f64>> {
+        let index: std::collections::HashMap<u64, usize> =
+            self.sim.particles.bodies.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        ids.iter()
+            .map(|id| index.get(id).map(|&i| values[i]).ok_or_else(|| PyValueError::new_err(format!("no body with id {id}"))))
+            .collect()
+    }
     fn wall_check(&self, w: u32) -> PyResult<()> {
         if w as usize >= self.sim.walls.len() {
             return Err(PyValueError::new_err(format!("wall {w} does not exist ({} walls)", self.sim.walls.len())));
@@ -350,10 +358,10 @@ impl PySimulation {
         s.body.iter().map(|&b| self.sim.particles.bodies.id[b as usize]).collect()
     }
     fn fracture_energy(&self, ids: Vec<u64>) -> PyResult<Vec<f64>> {
-        ids.iter().map(|&id| Ok(self.sim.particles.bodies.fracture_energy[self.index(id)?])).collect()
+        self.per_body(&ids, &self.sim.particles.bodies.fracture_energy)
     }
     fn damage(&self, ids: Vec<u64>) -> PyResult<Vec<f64>> {
-        ids.iter().map(|&id| Ok(self.sim.particles.bodies.damage[self.index(id)?])).collect()
+        self.per_body(&ids, &self.sim.particles.bodies.damage)
     }
     /// (time, parent_id, parent_diameter, absorbed_energy, t10, n_fragments, fines_mass) per breakage.
     fn breakage_events(&self) -> Vec<(f64, u64, f64, f64, f64, u32, f64)> {
