@@ -85,10 +85,15 @@ pub fn quat_axis_angle(axis: Vec3, angle: f64) -> Quat {
 /// Rotation by the rotation vector `w` (axis times angle).
 #[inline]
 pub fn quat_from_rotvec(w: Vec3) -> Quat {
-    let a = norm(w);
-    if a < 1e-300 {
-        QUAT_IDENTITY
+    let a2 = norm2(w);
+    if a2 < 1e-4 {
+        // Per-step rotations are tiny: the series of cos(a/2) and sin(a/2)/a, exact to ~1e-17
+        // here, spare a square root and a sincos per body and step.
+        let c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0;
+        let s = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0;
+        [c, w[0] * s, w[1] * s, w[2] * s]
     } else {
+        let a = a2.sqrt();
         quat_axis_angle(scale(w, 1.0 / a), a)
     }
 }
@@ -203,6 +208,18 @@ mod tests {
         let back = rotate_inv(q, a);
         for k in 0..3 {
             assert!((back[k] - v[k]).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn small_rotation_series_matches_sincos() {
+        for &a in &[1e-9, 1e-5, 3e-3, 9.9e-3, 2e-2, 1.0] {
+            let axis = normalized([0.3, -0.4, 0.87]);
+            let q = quat_from_rotvec(scale(axis, a));
+            let e = quat_axis_angle(axis, a);
+            for k in 0..4 {
+                assert!((q[k] - e[k]).abs() < 1e-15, "a = {a}");
+            }
         }
     }
 
