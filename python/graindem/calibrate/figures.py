@@ -48,15 +48,20 @@ def rsm_contours(surface, labels, marks: dict[str, dict]):
     return fig
 
 
+def parity_axes(ax, xlabel: str, ylabel: str, *values) -> None:
+    """Identity line over the range of `values` (with half a unit of margin), labels, legend."""
+    lim = [min(np.min(v) for v in values) - 0.5, max(np.max(v) for v in values) + 0.5]
+    ax.plot(lim, lim, "k--", lw=0.8)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8)
+
+
 def observed_vs_predicted(observed, fitted, printed):
     fig, (ax,) = _figure()
     ax.plot(observed, fitted, "o", label="least squares fit to Table 4")
     ax.plot(observed, printed, "x", label="Eq 15 as printed")
-    lim = [min(np.min(observed), np.min(printed)) - 0.5, max(np.max(observed), np.max(printed)) + 0.5]
-    ax.plot(lim, lim, "k--", lw=0.8)
-    ax.set_xlabel("angle of repose, Table 4 (deg)")
-    ax.set_ylabel("model (deg)")
-    ax.legend(fontsize=8)
+    parity_axes(ax, "angle of repose, Table 4 (deg)", "model (deg)", observed, printed)
     return fig
 
 

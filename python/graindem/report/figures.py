@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from graindem.calibrate.figures import _figure
+from graindem.calibrate.figures import _figure, parity_axes
 
 __all__ = ["design_fit", "verification", "compression_vs_experiment"]
 
@@ -12,11 +12,7 @@ def design_fit(observed, predicted, uncertainty):
     """Simulated angle of each design run against the response surface's prediction."""
     fig, (ax,) = _figure()
     ax.errorbar(observed, predicted, xerr=uncertainty, fmt="o", ms=4, label="design runs")
-    lim = [min(np.min(observed), np.min(predicted)) - 0.5, max(np.max(observed), np.max(predicted)) + 0.5]
-    ax.plot(lim, lim, "k--", lw=0.8)
-    ax.set_xlabel("simulated angle of repose (deg)")
-    ax.set_ylabel("response surface (deg)")
-    ax.legend(fontsize=8)
+    parity_axes(ax, "simulated angle of repose (deg)", "response surface (deg)", observed, predicted)
     return fig
 
 
