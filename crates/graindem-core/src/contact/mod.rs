@@ -102,7 +102,6 @@ pub struct ContactForce {
     pub torque_i: Vec3,
     pub torque_j: Vec3,
     pub constant_torque: bool,
-    pub normal_force: f64,
 }
 
 /// Kinematics of a contact: unit normal from the second body to the first, overlap, relative
@@ -134,6 +133,5 @@ pub fn contact_force(k: &ContactKinematics, p: &PairParams, h: &mut ContactHisto
         torque_i: ti,
         torque_j: tj,
         constant_torque: p.rolling_model == RollingModel::Cdt,
-        normal_force: hm.normal_force,
     }
 }

@@ -59,7 +59,8 @@ impl Wall {
     /// Contacts of a sphere with world centre `c` and radius `r`, appended to `out` in world frame.
     pub fn hits(&self, c: Vec3, r: f64, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
         let first = out.len();
-        let moved = self.motion.is_moving() || self.motion.rotation != QUAT_IDENTITY || self.motion.displacement != ZERO;
+        // Only a wall displaced from its rest placement needs the frame change.
+        let moved = self.motion.rotation != QUAT_IDENTITY || self.motion.displacement != ZERO;
         let cr = if moved { self.motion.to_rest(c) } else { c };
         match &self.shape {
             WallShape::Plane(p) => p.hits(cr, r, 0, out),
