@@ -32,17 +32,43 @@ pub struct WallContact {
     pub energy: f64,
 }
 
+/// What a neighbour-list entry holds this step. The gather reads this byte first and touches
+/// the entry's [`PairOut`] only for spheres in contact (about half the list in a settled bed).
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+#[repr(u8)]
+pub(crate) enum PairState {
+    #[default]
+    Apart,
+    /// In contact; `PairOut::rolling` is the elastic rolling torque on the first sphere's body.
+    Elastic,
+    /// In contact; `PairOut::rolling` is a constant rolling torque per metre of lever.
+    ConstantRolling,
+}
+
+/// Contact of a sphere pair: the gather forms each body's torque from the force and the point.
 #[derive(Clone, Copy, Default)]
 pub(crate) struct PairOut {
+    /// Force on the first sphere (the second gets −force).
     force: Vec3,
-    torque_i: Vec3,
-    torque_j: Vec3,
-    /// Constant rolling torques on the two bodies (limited per body in the gather).
-    rolling_i: Vec3,
-    rolling_j: Vec3,
+    point: Vec3,
+    rolling: Vec3,
     /// Strain-energy shares of the two bodies (J).
     energy_i: f64,
     energy_j: f64,
+}
+
+/// Per-entry outputs of the pair loop, in neighbour-list order.
+#[derive(Clone, Default)]
+pub(crate) struct PairOutputs {
+    state: Vec<PairState>,
+    out: Vec<PairOut>,
+}
+
+impl PairOutputs {
+    pub(crate) fn resize(&mut self, n: usize) {
+        self.state.resize(n, PairState::Apart);
+        self.out.resize(n, PairOut::default());
+    }
 }
 
 /// What every contact computation reads.
@@ -64,11 +90,11 @@ impl Context<'_> {
 }
 
 /// Sphere–sphere contacts of the Verlet list; returns true if an overlap is too deep.
-pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, out: &mut [PairOut]) -> bool {
+pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     let too_deep = AtomicBool::new(false);
-    (&mut nl.history, out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, out, &i, &j)| {
+    (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, state, out, &i, &j)| {
         let mut deep = false;
-        *out = pair_contact(ctx, h, i as usize, j as usize, &mut deep);
+        *state = pair_contact(ctx, h, out, i as usize, j as usize, &mut deep);
         if deep {
             too_deep.store(true, Ordering::Relaxed);
         }
@@ -76,17 +102,20 @@ pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, out: &mut [PairO
     too_deep.load(Ordering::Relaxed)
 }
 
-/// Force of one sphere pair (zero, with the history reset, when they do not touch).
+/// Contact of one sphere pair, written to `out` only when they touch (otherwise the history is
+/// reset: a touching pair always leaves a positive overlap in it).
 #[inline]
-fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_deep: &mut bool) -> PairOut {
+fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: usize, j: usize, too_deep: &mut bool) -> PairState {
     let (bodies, spheres) = (ctx.bodies, ctx.spheres);
     let d = sub(spheres.pos[i], spheres.pos[j]);
     let (ri, rj) = (spheres.radius[i], spheres.radius[j]);
     let dist2 = norm2(d);
     let cut = ri + rj;
     if dist2 >= cut * cut {
-        *h = ContactHistory::default();
-        return PairOut::default();
+        if h.overlap != 0.0 {
+            *h = ContactHistory::default();
+        }
+        return PairState::Apart;
     }
     let dist = dist2.sqrt();
     let overlap = cut - dist;
@@ -113,8 +142,6 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_d
         rolling_friction: mp.rolling_friction,
         rolling_model: mp.rolling_model,
         rolling_damping: mp.rolling_damping,
-        lever_i: ri,
-        lever_j: rj,
         rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd {
             1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj))
         } else {
@@ -130,20 +157,11 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, i: usize, j: usize, too_d
     } else {
         (0.0, 0.0)
     };
-    let (lever_i, lever_j) = (cross(sub(c, xi), f.force), cross(sub(c, xj), scale(f.force, -1.0)));
-    let (torque_i, torque_j, rolling_i, rolling_j) = if f.constant_torque {
-        (lever_i, lever_j, f.torque_i, f.torque_j)
+    *out = PairOut { force: f.force, point: c, rolling: f.rolling, energy_i, energy_j };
+    if f.constant_torque {
+        PairState::ConstantRolling
     } else {
-        (add(lever_i, f.torque_i), add(lever_j, f.torque_j), ZERO, ZERO)
-    };
-    PairOut {
-        force: f.force,
-        torque_i,
-        torque_j,
-        rolling_i,
-        rolling_j,
-        energy_i,
-        energy_j,
+        PairState::Elastic
     }
 }
 
@@ -197,8 +215,6 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                         rolling_friction: mp.rolling_friction,
                         rolling_model: mp.rolling_model,
                         rolling_damping: mp.rolling_damping,
-                        lever_i: r,
-                        lever_j: 0.0,
                         rolling_inertia_contact: ii + m * r * r,
                     };
                     let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(cp, xb)));
@@ -218,7 +234,8 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                         0.0
                     };
                     let lever = cross(sub(cp, xb), f.force);
-                    let (torque_body, rolling) = if f.constant_torque { (lever, f.torque_i) } else { (add(lever, f.torque_i), ZERO) };
+                    let (torque_body, rolling) =
+                        if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
                     contacts.push(WallContact {
                         wall: wi as u32,
                         feature: hit.feature,
@@ -268,32 +285,51 @@ pub(crate) fn gather(
     gravity: Vec3,
     dt: f64,
     nl: &NeighborList,
-    po: &[PairOut],
+    po: &PairOutputs,
+    radius: &[f64],
     wc: &[Vec<WallContact>],
     b: &mut Bodies,
     absorbed: &mut Vec<f64>,
     walls: &mut [Wall],
 ) {
     absorbed.resize(b.len(), 0.0);
-    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.first, &b.count, &b.inertia, &b.omega).into_par_iter().for_each(
-        |(f, t, u, m, first, count, inertia, omega)| {
+    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.pos, &b.first, &b.count, &b.inertia, &b.omega).into_par_iter().for_each(
+        |(f, t, u, m, x, first, count, inertia, omega)| {
             let mut fs = scale(gravity, *m);
             let mut ts = ZERO;
             let mut roll = ZERO;
             let mut us = 0.0;
             for s in *first as usize..(*first + *count) as usize {
                 for k in nl.start[s] as usize..nl.start[s + 1] as usize {
-                    fs = add(fs, po[k].force);
-                    ts = add(ts, po[k].torque_i);
-                    roll = add(roll, po[k].rolling_i);
-                    us += po[k].energy_i;
+                    let state = po.state[k];
+                    if state == PairState::Apart {
+                        continue;
+                    }
+                    let o = &po.out[k];
+                    fs = add(fs, o.force);
+                    ts = add(ts, cross(sub(o.point, *x), o.force));
+                    if state == PairState::ConstantRolling {
+                        axpy(&mut roll, radius[s], o.rolling);
+                    } else {
+                        ts = add(ts, o.rolling);
+                    }
+                    us += o.energy_i;
                 }
                 for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
                     let k = nl.rslot[r] as usize;
-                    fs = sub(fs, po[k].force);
-                    ts = add(ts, po[k].torque_j);
-                    roll = add(roll, po[k].rolling_j);
-                    us += po[k].energy_j;
+                    let state = po.state[k];
+                    if state == PairState::Apart {
+                        continue;
+                    }
+                    let o = &po.out[k];
+                    fs = sub(fs, o.force);
+                    ts = sub(ts, cross(sub(o.point, *x), o.force));
+                    if state == PairState::ConstantRolling {
+                        axpy(&mut roll, -radius[s], o.rolling);
+                    } else {
+                        ts = sub(ts, o.rolling);
+                    }
+                    us += o.energy_j;
                 }
                 for c in &wc[s] {
                     fs = add(fs, c.force);

@@ -40,9 +40,6 @@ pub struct PairParams {
     pub rolling_friction: f64,
     pub rolling_model: RollingModel,
     pub rolling_damping: f64,
-    /// Lever arms of the constant rolling torque on each body (EDEM: distance from centre to contact).
-    pub lever_i: f64,
-    pub lever_j: f64,
     /// Rolling inertia about the contact point (EPSD dashpot, Ai et al. 2011).
     pub rolling_inertia_contact: f64,
 }
@@ -93,14 +90,17 @@ impl MaterialPair {
     }
 }
 
-/// Output of a contact law: force on the first body and rolling torques on both. Constant
-/// (type A) rolling torques are kept apart: they are limited per body, over all its contacts,
-/// so together they only brake the rotation (see `forces::gather`).
+/// Output of a contact law: force on the first body and its rolling torque. Elastic (EPSD)
+/// rolling: `rolling` is the torque on the first body, the second gets −`rolling`. Constant
+/// (type A) rolling: `rolling` is −μr Fn ω̂, the torque per metre of lever arm (EDEM: the
+/// distance from a sphere's centre to the contact); each body gets it times its own lever, the
+/// second with the opposite sign. Constant torques are kept apart from the others: they are
+/// limited per body, over all its contacts, so together they only brake the rotation (see
+/// `forces::gather`).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ContactForce {
     pub force: Vec3,
-    pub torque_i: Vec3,
-    pub torque_j: Vec3,
+    pub rolling: Vec3,
     pub constant_torque: bool,
 }
 
@@ -127,11 +127,9 @@ pub fn strain_energy(p: &PairParams, overlap: f64, h: &ContactHistory) -> (f64, 
 #[inline]
 pub fn contact_force(k: &ContactKinematics, p: &PairParams, h: &mut ContactHistory, dt: f64) -> ContactForce {
     let hm = hertz_mindlin::normal_tangential(k, p, h, dt);
-    let (ti, tj) = rolling::rolling_torque(k, p, h, hm.normal_force, hm.normal_stiffness, dt);
     ContactForce {
         force: hm.force,
-        torque_i: ti,
-        torque_j: tj,
+        rolling: rolling::rolling_torque(k, p, h, hm.normal_force, hm.normal_stiffness, dt),
         constant_torque: p.rolling_model == RollingModel::Cdt,
     }
 }

@@ -3,7 +3,7 @@ use super::{ContactHistory, ContactKinematics, PairParams};
 use crate::material::RollingModel;
 use crate::math::*;
 
-/// Rolling torques on the first and second body.
+/// Rolling torque on the first body, per metre of lever for the constant model (see [`super::ContactForce`]).
 #[inline]
 pub fn rolling_torque(
     k: &ContactKinematics,
@@ -12,9 +12,9 @@ pub fn rolling_torque(
     normal_force: f64,
     normal_stiffness: f64,
     dt: f64,
-) -> (Vec3, Vec3) {
+) -> Vec3 {
     if p.rolling_friction == 0.0 {
-        return (ZERO, ZERO);
+        return ZERO;
     }
     let n = k.normal;
     // Rolling is the relative rotation about axes in the tangent plane; twist is not resisted.
@@ -23,12 +23,9 @@ pub fn rolling_torque(
         RollingModel::Cdt => {
             let wmag = norm(w);
             if wmag == 0.0 || normal_force == 0.0 {
-                return (ZERO, ZERO);
+                return ZERO;
             }
-            let mi = p.rolling_friction * normal_force * p.lever_i;
-            let mj = p.rolling_friction * normal_force * p.lever_j;
-            let u = scale(w, 1.0 / wmag);
-            (scale(u, -mi), scale(u, mj))
+            scale(w, -p.rolling_friction * normal_force / wmag)
         }
         RollingModel::Epsd => {
             // Ai et al. (2011): kr = 2.25 kn μr² R*², elastic torque capped at μr R* Fn,
@@ -48,7 +45,7 @@ pub fn rolling_torque(
                 axpy(&mut total, -cr, w);
             }
             h.rolling = m;
-            (total, scale(total, -1.0))
+            total
         }
     }
 }
