@@ -7,32 +7,45 @@ use rayon::prelude::*;
 use crate::math::*;
 use crate::state::{Bodies, ParticleState};
 
-/// Half kick: v += F/m·h, L += τ·h, and ω from the new L.
-pub fn kick(b: &mut Bodies, h: f64) {
-    let Bodies { vel, ang_mom, omega, force, torque, mass, inertia, orient, .. } = b;
-    (vel, ang_mom, omega, force, torque, mass, inertia, orient)
+/// Half kick: v += F/m·h, L += τ·h, and ω from the new L. Returns true if any body's position,
+/// velocity or angular velocity is no longer finite (checked in the same pass: one parallel
+/// region per phase of the step is what keeps two threads ahead of one on small systems).
+pub fn kick(b: &mut Bodies, h: f64) -> bool {
+    let Bodies { pos, vel, ang_mom, omega, force, torque, mass, inertia, orient, .. } = b;
+    (vel, ang_mom, omega, &*pos, &*force, &*torque, &*mass, &*inertia, &*orient)
         .into_par_iter()
-        .for_each(|(v, l, w, f, t, m, i, q)| {
-            axpy(v, h / *m, *f);
-            axpy(l, h, *t);
-            *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(*q, *i, *l) };
-        });
+        .map(|(v, l, w, x, f, t, m, i, q)| {
+            kick_body(v, l, w, *f, *t, *m, *i, *q, h);
+            !(is_finite(*x) && is_finite(*v) && is_finite(*w))
+        })
+        .reduce(|| false, |a, b| a || b)
 }
 
-/// Full drift: x += v·dt, orientation advanced, sphere world positions updated.
-pub fn drift(state: &mut ParticleState, dt: f64) {
-    let b = &mut state.bodies;
-    let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, .. } = b;
-    (pos, vel, orient, ang_mom, omega, inertia, count).into_par_iter().for_each(|(x, v, q, l, w, i, n)| {
-        axpy(x, dt, *v);
-        let isotropic = *n == 1 || (i[0] == i[1] && i[1] == i[2]);
-        if isotropic {
-            *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
-        } else {
-            *q = free_rotation(*q, *i, *l, dt);
-            *w = Bodies::omega_from_momentum(*q, *i, *l);
-        }
-    });
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64, i: Vec3, q: Quat, h: f64) {
+    axpy(v, h / m, f);
+    axpy(l, h, t);
+    *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(q, i, *l) };
+}
+
+/// Half kick then full drift (the first half of a velocity-Verlet step) in one pass over the
+/// bodies: x += v·dt, orientation advanced; then the sphere world positions.
+pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
+    let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, .. } = &mut state.bodies;
+    (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().for_each(
+        |(x, v, q, l, w, i, n, f, t, m)| {
+            kick_body(v, l, w, *f, *t, *m, *i, *q, h);
+            axpy(x, dt, *v);
+            let isotropic = *n == 1 || (i[0] == i[1] && i[1] == i[2]);
+            if isotropic {
+                *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
+            } else {
+                *q = free_rotation(*q, *i, *l, dt);
+                *w = Bodies::omega_from_momentum(*q, *i, *l);
+            }
+        },
+    );
     update_sphere_positions(state);
 }
 

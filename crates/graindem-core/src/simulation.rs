@@ -4,12 +4,11 @@
 //! half kick. Forces are computed per pair slot and per sphere–wall contact in parallel, each
 //! writing only its own slot, then gathered per body in a fixed order, so results are
 //! bit-identical whatever the number of threads.
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::breakage::{self, progeny, rng, BreakageEvent};
 use crate::contact::MaterialPair;
-use crate::forces::{self, PairOut, WallContact};
+use crate::forces::{self, PairOutputs, WallContact};
 use crate::error::{check_finite_vec, check_range, SimError};
 use crate::geometry::{Wall, WallShape};
 use crate::integrate;
@@ -64,7 +63,7 @@ pub struct Simulation {
     /// ParaView frames written during `run`, if enabled.
     pub vtk: Option<VtkOutput>,
     #[serde(skip)]
-    pair_out: Vec<PairOut>,
+    pair_out: PairOutputs,
     #[serde(skip)]
     pair_table: Vec<Option<MaterialPair>>,
     /// Strain energy each body holds in its contacts (J), from the last force computation.
@@ -97,7 +96,7 @@ impl Simulation {
             breakage_log: Vec::new(),
             fines_mass: 0.0,
             vtk: None,
-            pair_out: Vec::new(),
+            pair_out: PairOutputs::default(),
             pair_table: Vec::new(),
             absorbed: Vec::new(),
         })
@@ -445,14 +444,14 @@ impl Simulation {
 
     fn one_step(&mut self) -> Result<(), SimError> {
         let h = 0.5 * self.dt;
-        integrate::kick(&mut self.particles.bodies, h);
-        integrate::drift(&mut self.particles, self.dt);
+        integrate::kick_drift(&mut self.particles, h, self.dt);
         self.advance_walls();
         self.time += self.dt;
         self.step += 1;
         self.compute_forces()?;
-        integrate::kick(&mut self.particles.bodies, h);
-        self.check_finite()?;
+        if integrate::kick(&mut self.particles.bodies, h) {
+            return Err(self.non_finite_error());
+        }
         if self.update_breakage() && self.dt_user && self.dt > self.rayleigh_time() {
             return Err(SimError::Unstable(format!(
                 "breakage at step {}, time {:.6e} s made fragments whose Rayleigh time {:.4e} s is below dt = {:.4e} s: set a smaller dt (or leave it to the default, which follows the smallest fragment) or raise Tavares.d_min",
@@ -462,17 +461,13 @@ impl Simulation {
         Ok(())
     }
 
-    fn check_finite(&self) -> Result<(), SimError> {
+    fn non_finite_error(&self) -> SimError {
         let b = &self.particles.bodies;
-        let bad = (&b.pos, &b.vel, &b.omega).into_par_iter().any(|(p, v, w)| !(is_finite(*p) && is_finite(*v) && is_finite(*w)));
-        if bad {
-            let i = (0..b.len()).find(|&i| !(is_finite(b.pos[i]) && is_finite(b.vel[i]) && is_finite(b.omega[i]))).unwrap();
-            return Err(SimError::Unstable(format!(
-                "non-finite state at step {}, time {:.6e} s: body id {} has position {:?}, velocity {:?}",
-                self.step, self.time, b.id[i], b.pos[i], b.vel[i]
-            )));
-        }
-        Ok(())
+        let i = (0..b.len()).find(|&i| !(is_finite(b.pos[i]) && is_finite(b.vel[i]) && is_finite(b.omega[i]))).unwrap_or(0);
+        SimError::Unstable(format!(
+            "non-finite state at step {}, time {:.6e} s: body id {} has position {:?}, velocity {:?}",
+            self.step, self.time, b.id[i], b.pos[i], b.vel[i]
+        ))
     }
 
     fn maybe_rebuild(&mut self) {
@@ -487,7 +482,7 @@ impl Simulation {
         let s = &self.particles.spheres;
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, map.as_deref());
         self.wall_near = forces::near_walls(&self.nlist.ref_pos, &s.radius, &self.walls, self.skin);
-        self.pair_out.resize(self.nlist.len(), PairOut::default());
+        self.pair_out.resize(self.nlist.len());
         self.rebuild_requested = false;
     }
 
@@ -534,6 +529,7 @@ impl Simulation {
             self.dt,
             &self.nlist,
             &self.pair_out,
+            &self.particles.spheres.radius,
             &self.wall_contacts,
             &mut self.particles.bodies,
             &mut self.absorbed,
@@ -652,7 +648,7 @@ impl Simulation {
         let map = self.apply_order(&keep);
         let s = &self.particles.spheres;
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
-        self.pair_out.resize(self.nlist.len(), PairOut::default());
+        self.pair_out.resize(self.nlist.len());
         for r in replacements {
             // Fragments move with the parent's rigid motion: no kinetic energy is created beyond
             // the difference in how the parent's mass is spread among them.
@@ -757,7 +753,8 @@ impl Simulation {
     pub(crate) fn after_load(&mut self) {
         self.pair_table.clear();
         self.prepare_pair_table();
-        self.pair_out = vec![PairOut::default(); self.nlist.len()];
+        self.pair_out = PairOutputs::default();
+        self.pair_out.resize(self.nlist.len());
         let radius = &self.particles.spheres.radius;
         self.wall_near = if self.nlist.ref_pos.len() == radius.len() {
             forces::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)
