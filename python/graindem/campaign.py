@@ -169,7 +169,9 @@ def execute(runner, kind: str, params: dict, seed: int) -> dict:
 @contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     """A client of the scheduler at `scheduler` (e.g. tcp://host:8786), or of a LocalCluster
-    with one single-threaded worker process per core (n_workers, default os.cpu_count())."""
+    with one single-threaded worker process per core (n_workers, default os.cpu_count()).
+    Workers of an existing scheduler should be started the same way: `dask worker --nthreads 1`
+    with RAYON_NUM_THREADS set to the cores each worker may use."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -182,9 +184,12 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     n = n_workers or os.cpu_count() or 1
     if int(n) != n or n < 1:
         raise ValueError(f"n_workers = {n_workers!r} must be a positive integer")
-    # one thread per worker: runs hold the GIL while building scenes, and the engine is given the cores
-    with LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    # One thread per worker: runs hold the GIL while building scenes. Each engine gets its share
+    # of the cores (RAYON_NUM_THREADS, read when a worker first runs the engine): two workers
+    # whose engines each spread over all cores oversubscribe them, ~10 % slower (measured).
+    cores_each = str(max(1, (os.cpu_count() or 1) // int(n)))
+    with LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None,
+                      env={"RAYON_NUM_THREADS": cores_each}) as cluster, Client(cluster) as client:
         yield client
 
 
