@@ -23,15 +23,25 @@ def check_mass(r, mass=9e-3):
     assert r["mass_created_kg"] >= mass
 
 
+SEEDS = (1, 2, 3)
+
+
 @pytest.fixture(scope="module")
 def runs():
-    return {name: run_experiment("repose", spheres(*mu)) for name, mu in
-            {"frictionless": (0.0, 0.0), "low_sliding": (0.1, 0.0), "sliding": (0.5, 0.0),
-             "sliding_rolling": (0.5, 0.3)}.items()}
+    """One frictionless run and three seeds of each frictional case: a pile of ~140 spheres
+    scatters by 2-5 deg from seed to seed, more than some of the effects compared below."""
+    out = {"frictionless": [run_experiment("repose", spheres(0.0, 0.0))]}
+    for name, mu in {"low_sliding": (0.1, 0.0), "sliding": (0.5, 0.0), "sliding_rolling": (0.5, 0.3)}.items():
+        out[name] = [run_experiment("repose", spheres(*mu), seed=s) for s in SEEDS]
+    return out
+
+
+def mean_pile_angle(results, pile):
+    return sum(r["angles_deg"][r["piles"].index(pile)] for r in results) / len(results)
 
 
 def test_result_contract_and_mass(runs):
-    for r in runs.values():
+    for r in (r for rs in runs.values() for r in rs):
         for key in ("angle_deg", "angles_deg", "angle_uncertainty_deg", "mass_upper_kg", "mass_lower_kg",
                     "time_to_rest_s", "n_grains"):
             assert key in r
@@ -39,12 +49,20 @@ def test_result_contract_and_mass(runs):
 
 
 def test_frictionless_spheres_make_a_flat_pile(runs):
-    assert runs["frictionless"]["angle_deg"] < 10.0
+    assert runs["frictionless"][0]["angle_deg"] < 10.0
 
 
 def test_angle_rises_with_sliding_and_rolling_friction(runs):
-    a = {k: r["angle_deg"] for k, r in runs.items()}
-    assert a["low_sliding"] < a["sliding"] < a["sliding_rolling"], a
+    # Sliding friction is what holds the slope left in the upper box (at mu = 0.1 it empties
+    # flat); rolling friction is what steepens the free cone in the lower box (with sliding
+    # alone its spheres roll down to ~19 deg whatever mu). Means over seeds 1-3, measured:
+    # upper 0 -> 6.9 deg, lower 19.0 -> 24.2 deg (seed SD of such a mean 1-2 deg); the bounds
+    # ask for about half of each effect. The overall angle of a single seed does not order
+    # reliably at this size (sliding 13.3 +- 1.2 deg, sliding + rolling 16.2 +- 4.2 deg).
+    upper = {k: mean_pile_angle(runs[k], "upper") for k in ("low_sliding", "sliding")}
+    lower = {k: mean_pile_angle(runs[k], "lower") for k in ("sliding", "sliding_rolling")}
+    assert upper["low_sliding"] + 3.0 < upper["sliding"], upper
+    assert lower["sliding"] + 2.5 < lower["sliding_rolling"], lower
 
 
 def test_run_folder(tmp_path):
