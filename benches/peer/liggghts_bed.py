@@ -8,17 +8,32 @@ layer shifted), settle for the same number of steps, and are then timed for the 
 of steps. The beds are compared (spheres in contact per sphere, bed height, bottom-wall load
 against the weight) so the throughputs are for the same physics.
 
+--grains N adds the multi-sphere scene: N wheat grains of 5 spheres (gd.Clump.ellipsoid of
+6.35 x 3.50 x 2.83 mm, the same sphere positions and radii given to LIGGGHTS' fix
+particletemplate/multisphere + fix multisphere), dropped into the same box from the same fill
+region (graindem: a lattice at random orientations; LIGGGHTS: its insert/pack at random
+positions), settled and timed for the same steps at 10 % of the smallest sphere's Rayleigh
+time (graindem's default with clumps). The beds are statistically, not exactly, the same:
+compare their heights.
+
+Every run is a child process, so each reports its own peak resident memory (graindem's
+includes the Python interpreter and numpy, ~40 MB; MPI runs report none).
+
     python benches/peer/liggghts_bed.py --n 10000 --settle 20000 --steps 2000
+    python benches/peer/liggghts_bed.py --n 10000 --grains 2000 --grain-settle 30000
 
 LIGGGHTS is installed from Debian if absent (`apt-get install liggghts`).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -42,8 +57,40 @@ def lattice(n: int) -> tuple[np.ndarray, float]:
     return pos, (side + 1) * SPACING
 
 
-def rayleigh_dt() -> float:
-    return 0.2 * math.pi * R * math.sqrt(RHO / G) / (0.1631 * NU + 0.8766)
+GRAIN = (6.35e-3, 3.50e-3, 2.83e-3, 5)   # length, width, thickness, spheres
+
+
+def rayleigh_dt(radius: float = R, fraction: float = 0.2) -> float:
+    return fraction * math.pi * radius * math.sqrt(RHO / G) / (0.1631 * NU + 0.8766)
+
+
+def grain_clump():
+    return gd.Clump.ellipsoid(*GRAIN)
+
+
+def grain_dt() -> float:
+    return rayleigh_dt(float(grain_clump().spheres[:, 3].min()), 0.1)
+
+
+def grain_box(n: int) -> tuple[float, float, float]:
+    """Box side, fill height and box height for n grains: a lattice of cells 1.1 grain
+    lengths wide, in a box ~4 layers deep."""
+    cell = 1.1 * GRAIN[0]
+    side = max(2, math.ceil(math.sqrt(n / 4)))
+    layers = math.ceil(n / side**2)
+    return side * cell, layers * cell, (layers + 1) * cell
+
+
+def run_child(cmd: list[str], cwd=None) -> tuple[subprocess.CompletedProcess, float]:
+    """Run a command; its output and its own peak resident memory (MB, from wait4)."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(cmd, cwd=cwd, stdout=out, stderr=err, text=True)
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        done = subprocess.CompletedProcess(cmd, proc.returncode, out.read(), err.read())
+    return done, usage.ru_maxrss / 1024.0
 
 
 def ensure_liggghts() -> str:
@@ -54,13 +101,13 @@ def ensure_liggghts() -> str:
     return exe
 
 
-LIGGGHTS_INPUT = """atom_style granular
+LIGGGHTS_HEAD = """atom_style granular
 atom_modify map array
 boundary f f f
 newton off
 communicate single vel yes
 units si
-read_data {data}
+{domain}
 neighbor {skin} bin
 neigh_modify delay 0
 fix m1 all property/global youngsModulus peratomtype {young}
@@ -77,9 +124,21 @@ fix xw2 all wall/gran model hertz tangential history rolling_friction cdt primit
 fix yw1 all wall/gran model hertz tangential history rolling_friction cdt primitive type 1 yplane 0.0
 fix yw2 all wall/gran model hertz tangential history rolling_friction cdt primitive type 1 yplane {w}
 fix zw1 all wall/gran model hertz tangential history rolling_friction cdt primitive type 1 zplane 0.0
-set group all density {rho}
+"""
+
+LIGGGHTS_SPHERES = """set group all density {rho}
 fix integr all nve/sphere
-compute cn all contact/atom
+"""
+
+# Grains: LIGGGHTS' own clump template and packing insertion (seeds must be distinct primes).
+LIGGGHTS_GRAINS = """fix pts1 all particletemplate/multisphere 15485863 atom_type 1 density constant {rho} nspheres {nspheres} ntry 1000000 spheres {spheres} type 1
+fix pdd1 all particledistribution/discrete 32452843 1 pts1 1.0
+region fill block 0 {w} 0 {w} 0 {fill} units box
+fix ins all insert/pack seed 32452867 distributiontemplate pdd1 insert_every once overlapcheck yes all_in yes vel constant 0 0 0 particles_in_region {n} region fill ntry_mc 10000
+fix ms all multisphere
+"""
+
+LIGGGHTS_RUN = """compute cn all contact/atom
 compute cmean all reduce ave c_cn
 compute zmax all reduce max z
 thermo_style custom step atoms ke c_cmean c_zmax
@@ -97,76 +156,136 @@ def write_data(path: Path, pos: np.ndarray, w: float, h: float) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def run_liggghts(exe: str, pos, w, h, settle, steps, ranks):
+def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: int) -> dict:
+    """One LIGGGHTS run of the sphere lattice (n spheres) or of n grains."""
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
-        write_data(d / "bed.data", pos, w, h)
-        young = 2 * G * (1 + NU)
-        (d / "in.bed").write_text(LIGGGHTS_INPUT.format(
-            w=w, h=h, skin=SKIN, young=young, nu=NU, e=E_REST, mu=MU, mur=MU_R, dt=rayleigh_dt(),
-            data=d / "bed.data", rho=RHO, thermo=steps, settle=settle, steps=steps))
+        keys = dict(skin=SKIN, young=2 * G * (1 + NU), nu=NU, e=E_REST, mu=MU, mur=MU_R, rho=RHO,
+                    thermo=steps, settle=settle, steps=steps, n=n)
+        if scene == "spheres":
+            pos, w = lattice(n)
+            h = pos[:, 2].max() + 4 * R
+            write_data(d / "bed.data", pos, w, h)
+            deck = LIGGGHTS_HEAD + LIGGGHTS_SPHERES + LIGGGHTS_RUN
+            keys.update(w=w, dt=rayleigh_dt(), domain=f"read_data {d / 'bed.data'}")
+        else:
+            w, fill, h = grain_box(n)
+            spheres = " ".join(f"{v:.9e}" for row in grain_clump().spheres for v in row)
+            deck = LIGGGHTS_HEAD + LIGGGHTS_GRAINS + LIGGGHTS_RUN
+            keys.update(w=w, fill=fill, dt=grain_dt(), nspheres=GRAIN[3], spheres=spheres,
+                        domain=f"region box block 0 {w} 0 {w} 0 {h} units box\ncreate_box 1 box")
+        (d / "in.bed").write_text(deck.format(**keys))
         cmd = [exe, "-in", "in.bed", "-log", "log.bed", "-echo", "none"]
         if ranks > 1:
             cmd = ["mpirun", "--allow-run-as-root", "-np", str(ranks)] + cmd
-        t0 = time.perf_counter()
-        out = subprocess.run(cmd, cwd=d, capture_output=True, text=True)
+        out, rss = run_child(cmd, cwd=d)
         if out.returncode != 0:
             raise RuntimeError(f"LIGGGHTS failed: {out.stderr[-2000:]} {out.stdout[-2000:]}")
         log = (d / "log.bed").read_text()
-        rss = None
         loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", log)
-        secs = float(loops[-1][0])
         thermo = re.findall(r"^\s*(\d+)\s+(\d+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s*$", log, re.M)
         last = thermo[-1]
-        return {"seconds": secs, "contacts_per_sphere": float(last[3]), "bed_height": float(last[4]) + R,
-                "wall_seconds": time.perf_counter() - t0, "rss": rss}
+        return {"seconds": float(loops[-1][0]), "spheres": int(loops[-1][3]), "contacts_per_sphere": float(last[3]),
+                "bed_height": float(last[4]) + R, "rss_mb": rss if ranks == 1 else None}
 
 
-def run_graindem(pos, w, h, settle, steps, threads):
+def graindem_scene(scene: str, n: int, threads: int):
     wheat = gd.Material("wheat", RHO, G, NU)
     sim = gd.Simulation(gravity=(0, 0, -9.81), seed=1)
     sim.set_interaction(wheat, wheat, restitution=E_REST, friction=MU, rolling_friction=MU_R, rolling_model="cdt")
-    for p in pos:
-        sim.add_sphere(p, R, wheat)
+    if scene == "spheres":
+        pos, w = lattice(n)
+        h = pos[:, 2].max() + 4 * R
+        for p in pos:
+            sim.add_sphere(p, R, wheat)
+        sim.dt = rayleigh_dt()
+    else:
+        w, fill, h = grain_box(n)
+        clump, cell = grain_clump(), 1.1 * GRAIN[0]
+        side = round(w / cell)
+        rng = np.random.default_rng(1)
+        for k in range(n):
+            layer, rest = divmod(k, side * side)
+            iy, ix = divmod(rest, side)
+            q = rng.normal(size=4)
+            sim.add_clump(clump, ((ix + 0.5) * cell, (iy + 0.5) * cell, (layer + 0.5) * cell), q / np.linalg.norm(q),
+                          material=wheat)
+        sim.dt = grain_dt()
     floor = sim.add_box((0, 0, 0), (w, w, h), wheat, open_faces=["+z"])
-    sim.dt = rayleigh_dt()
     sim.skin = SKIN
     sim.threads = threads
+    return sim, floor
+
+
+def run_graindem_child(scene: str, n: int, settle: int, steps: int, threads: int) -> None:
+    """In a child process: build, settle and time one graindem run; print its result as JSON."""
+    sim, floor = graindem_scene(scene, n, threads)
     sim.run(steps=settle)
     t0 = time.perf_counter()
     sim.run(steps=steps)
     secs = time.perf_counter() - t0
     pairs, _ = sim.contact_statistics()
+    z = sim.positions()[:, 2] if scene == "spheres" else grain_sphere_centres(sim)[:, 2]
     weight = sim.masses().sum() * 9.81
-    return {"seconds": secs, "contacts_per_sphere": 2 * pairs / len(pos),
-            "bed_height": float(sim.positions()[:, 2].max()) + R, "bottom_load_over_weight": floor.force[2] / -weight}
+    print(json.dumps({"seconds": secs, "spheres": len(z), "contacts_per_sphere": 2 * pairs / len(z),
+                      "bed_height": float(z.max()) + R, "bottom_load_over_weight": floor.force[2] / -weight}))
+
+
+def grain_sphere_centres(sim) -> np.ndarray:
+    """World centres of every grain's spheres: x + q o q*, q = (w, u) the body orientations."""
+    offsets = grain_clump().spheres[:, :3] - grain_clump().center_of_mass
+    q = sim.orientations()
+    w, u = q[:, :1, None], q[:, None, 1:]
+    o = np.broadcast_to(offsets, (len(q),) + offsets.shape)
+    t = 2 * np.cross(np.broadcast_to(u, o.shape), o)
+    rotated = o + w * t + np.cross(np.broadcast_to(u, o.shape), t)
+    return (sim.positions()[:, None, :] + rotated).reshape(-1, 3)
+
+
+def run_graindem(scene: str, n: int, settle: int, steps: int, threads: int) -> dict:
+    out, rss = run_child([sys.executable, __file__, "--child", scene, str(n), str(settle), str(steps), str(threads)])
+    if out.returncode != 0:
+        raise RuntimeError(f"graindem run failed: {out.stderr[-2000:]}")
+    return {**json.loads(out.stdout.strip().splitlines()[-1]), "rss_mb": rss}
+
+
+def table(scene: str, n: int, settle: int, steps: int, exe: str) -> None:
+    rows = [("LIGGGHTS 3.8", 1, run_liggghts(exe, scene, n, settle, steps, 1))]
+    if shutil.which("mpirun"):
+        rows.append(("LIGGGHTS 3.8 (MPI)", 2, run_liggghts(exe, scene, n, settle, steps, 2)))
+    rows += [("graindem", t, run_graindem(scene, n, settle, steps, t)) for t in (1, 2)]
+    label = f"{n} spheres" if scene == "spheres" else f"{n} grains x {GRAIN[3]} spheres"
+    print(f"\n{label}: {settle} steps to settle, {steps} timed")
+    print(f"{'code':<22}{'ranks/threads':>14}{'sphere-steps/s':>16}{'contacts/sphere':>17}{'bed height mm':>15}{'peak RSS MB':>13}")
+    for name, k, r in rows:
+        rate = r["spheres"] * steps / r["seconds"]
+        rss = "-" if r["rss_mb"] is None else f"{r['rss_mb']:.0f}"
+        print(f"{name:<22}{k:>14}{rate:>16.3e}{r['contacts_per_sphere']:>17.2f}{1e3 * r['bed_height']:>15.2f}{rss:>13}")
+    lig1, g1, g2 = rows[0][2], rows[-2][2], rows[-1][2]
+    print(f"graindem/LIGGGHTS (1 core): {lig1['seconds'] / g1['seconds']:.2f}x; graindem 2 threads / 1 thread: "
+          f"{g1['seconds'] / g2['seconds']:.2f}x; peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f}; "
+          f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}")
 
 
 def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        scene, *nums = sys.argv[2:]
+        run_graindem_child(scene, *map(int, nums))
+        return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--n", type=int, nargs="+", default=[10000])
+    ap.add_argument("--n", type=int, nargs="*", default=[10000], help="sphere counts of the sphere scene")
     ap.add_argument("--settle", type=int, default=20000, help="steps before timing (same for both codes)")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps")
+    ap.add_argument("--grains", type=int, nargs="*", default=[], help="grain counts of the multi-sphere scene")
+    ap.add_argument("--grain-settle", type=int, default=30000, help="steps before timing the grains")
     args = ap.parse_args()
     exe = ensure_liggghts()
-    print(f"{'code':<22}{'N':>7}{'ranks/threads':>14}{'particle-steps/s':>18}{'contacts/sphere':>17}{'bed height mm':>15}")
+    print(f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} at the start")
     for n in args.n:
-        pos, w = lattice(n)
-        h = pos[:, 2].max() + 4 * R
-        rows = []
-        lig1 = run_liggghts(exe, pos, w, h, args.settle, args.steps, 1)
-        rows.append(("LIGGGHTS 3.8", 1, lig1))
-        if shutil.which("mpirun"):
-            rows.append(("LIGGGHTS 3.8 (MPI)", 2, run_liggghts(exe, pos, w, h, args.settle, args.steps, 2)))
-        g1 = run_graindem(pos, w, h, args.settle, args.steps, 1)
-        g2 = run_graindem(pos, w, h, args.settle, args.steps, 2)
-        rows += [("graindem", 1, g1), ("graindem", 2, g2)]
-        for name, k, r in rows:
-            rate = n * args.steps / r["seconds"]
-            print(f"{name:<22}{n:>7}{k:>14}{rate:>18.3e}{r['contacts_per_sphere']:>17.2f}{1e3 * r['bed_height']:>15.2f}")
-        ratio1 = lig1["seconds"] / g1["seconds"]
-        print(f"graindem/LIGGGHTS (1 core): {ratio1:.2f}x; graindem 2 threads / 1 thread: {g1['seconds'] / g2['seconds']:.2f}x; "
-              f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}")
+        table("spheres", n, args.settle, args.steps, exe)
+    for n in args.grains:
+        table("grains", n, args.grain_settle, args.steps, exe)
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 
 if __name__ == "__main__":
