@@ -1,4 +1,5 @@
-"""Campaigns on a 2-worker local dask cluster: results, failures, resume after SIGKILL, run keys."""
+"""Campaigns on a 2-worker local dask cluster and on an existing scheduler: results, failures,
+resume after SIGKILL, run keys."""
 import os
 import signal
 import sqlite3
@@ -152,3 +153,37 @@ def test_killed_campaign_resumes_without_repeating_finished_runs(tmp_path):
     n = len(markers(markers_dir))
     subprocess.run([sys.executable, str(script)], check=True, timeout=180)
     assert len(markers(markers_dir)) == n     # a third pass has nothing to run
+
+
+def test_campaign_on_an_existing_scheduler(tmp_path):
+    # A scheduler and two single-threaded workers started as a user would on a cluster, in
+    # their own processes; the campaign only gets the address (graindem study --scheduler).
+    import json
+
+    (tmp_path / "m").mkdir()
+    sched_file = tmp_path / "scheduler.json"
+    # the runner is this module's: scheduler and workers must import it, as they would graindem
+    tests = str(Path(__file__).parent)
+    env = {**os.environ, "RAYON_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")])}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(sched_file)], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                       "--nworkers", "2", "--no-dashboard"], env=env,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        specs = [RunSpec("drop", {"restitution": e, "markers": str(tmp_path / "m")}, 0) for e in (0.3, 0.6, 0.9)]
+        with RunStore(tmp_path / "runs.sqlite") as store:
+            records = run_campaign(specs, store, runner=drop, scheduler=address, progress=False)
+        assert [r.status for r in records] == ["done"] * 3
+        for e, rec in zip((0.3, 0.6, 0.9), records):
+            assert rec.result["rebound_speed"] == pytest.approx(e, rel=0.02)
+        assert all(r.worker for r in records)
+    finally:
+        for p in procs:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
