@@ -295,49 +295,22 @@ pub(crate) fn gather(
     absorbed.resize(b.len(), 0.0);
     (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.pos, &b.first, &b.count, &b.inertia, &b.omega).into_par_iter().for_each(
         |(f, t, u, m, x, first, count, inertia, omega)| {
-            let mut fs = scale(gravity, *m);
-            let mut ts = ZERO;
-            let mut roll = ZERO;
-            let mut us = 0.0;
+            let mut sum = BodySums { force: scale(gravity, *m), torque: ZERO, rolling: ZERO, energy: 0.0 };
             for s in *first as usize..(*first + *count) as usize {
                 for k in nl.start[s] as usize..nl.start[s + 1] as usize {
-                    let state = po.state[k];
-                    if state == PairState::Apart {
-                        continue;
-                    }
-                    let o = &po.out[k];
-                    fs = add(fs, o.force);
-                    ts = add(ts, cross(sub(o.point, *x), o.force));
-                    if state == PairState::ConstantRolling {
-                        axpy(&mut roll, radius[s], o.rolling);
-                    } else {
-                        ts = add(ts, o.rolling);
-                    }
-                    us += o.energy_i;
+                    sum.add_pair(po, k, *x, radius[s], 1.0);
                 }
                 for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
-                    let k = nl.rslot[r] as usize;
-                    let state = po.state[k];
-                    if state == PairState::Apart {
-                        continue;
-                    }
-                    let o = &po.out[k];
-                    fs = sub(fs, o.force);
-                    ts = sub(ts, cross(sub(o.point, *x), o.force));
-                    if state == PairState::ConstantRolling {
-                        axpy(&mut roll, -radius[s], o.rolling);
-                    } else {
-                        ts = sub(ts, o.rolling);
-                    }
-                    us += o.energy_j;
+                    sum.add_pair(po, nl.rslot[r] as usize, *x, radius[s], -1.0);
                 }
                 for c in &wc[s] {
-                    fs = add(fs, c.force);
-                    ts = add(ts, c.torque_body);
-                    roll = add(roll, c.rolling);
-                    us += c.energy;
+                    sum.force = add(sum.force, c.force);
+                    sum.torque = add(sum.torque, c.torque_body);
+                    sum.rolling = add(sum.rolling, c.rolling);
+                    sum.energy += c.energy;
                 }
             }
+            let BodySums { force: fs, torque: mut ts, rolling: roll, energy: us } = sum;
             let roll_mag = norm(roll);
             if roll_mag > 0.0 {
                 let brake = min3(*inertia) * norm(*omega) / dt;
@@ -359,6 +332,37 @@ pub(crate) fn gather(
             w.force = add(w.force, on_wall);
             w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
         }
+    }
+}
+
+/// What the gather adds up for one body.
+struct BodySums {
+    force: Vec3,
+    torque: Vec3,
+    /// Constant rolling torques, limited together at the end.
+    rolling: Vec3,
+    energy: f64,
+}
+
+impl BodySums {
+    /// Entry k of the pair list, seen from its first sphere (side = 1) or its second (−1; the
+    /// force and elastic torque reverse, exactly); x is the body's centre, lever its sphere's radius.
+    #[inline]
+    fn add_pair(&mut self, po: &PairOutputs, k: usize, x: Vec3, lever: f64, side: f64) {
+        let state = po.state[k];
+        if state == PairState::Apart {
+            return;
+        }
+        let o = &po.out[k];
+        let f = scale(o.force, side);
+        self.force = add(self.force, f);
+        self.torque = add(self.torque, cross(sub(o.point, x), f));
+        if state == PairState::ConstantRolling {
+            axpy(&mut self.rolling, side * lever, o.rolling);
+        } else {
+            axpy(&mut self.torque, side, o.rolling);
+        }
+        self.energy += if side > 0.0 { o.energy_i } else { o.energy_j };
     }
 }
 
