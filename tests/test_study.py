@@ -46,7 +46,13 @@ def tiny_lab(kind, config, seed):
             curve.append((-top.displacement[2] * 1e3, top.force[2]))
         curve = np.array(curve)
         energy = float(np.trapezoid(curve[:, 1], curve[:, 0]))   # N mm = mJ
-        return {"peak_force_N": float(curve[:, 1].max()), "fracture_energy_mJ": energy,
+        # even seeds "break" at the end of the squeeze; odd seeds stay whole, as a grain whose
+        # fracture energy the loading does not reach
+        if seed % 2:
+            return {"broken": False, "peak_force_N": float(curve[:, 1].max()), "fracture_energy_mJ": None,
+                    "fracture_displacement_mm": None, "grain_fracture_energy_J_per_kg": 5000.0,
+                    "curve": curve.tolist()}
+        return {"broken": True, "peak_force_N": float(curve[:, 1].max()), "fracture_energy_mJ": energy,
                 "fracture_displacement_mm": float(curve[-1, 0]), "curve": curve.tolist()}
     raise ValueError(f"kind = {kind!r}; allowed: repose, compression")
 
@@ -133,7 +139,15 @@ def test_a_changed_section_reruns_its_stage_and_what_follows(quick_study, tmp_pa
     status = run_study_file(changed, quick=True, out=out, n_workers=2, runner=tiny_lab, progress=False)
     assert status["doe"] == "unchanged" and status["tavares"] == "unchanged"
     assert status["compression"] == "ran" and status["report"] == "ran"
-    assert len(record(out, "compression")["result"]["runs"]) == 2
+    result = record(out, "compression")["result"]
+    assert len(result["runs"]) == 2
+    # the unbroken grain (odd seed) has no fracture peak: the figures compared are the broken one's
+    broken, whole = result["runs"]
+    assert broken["broken"] and not whole["broken"] and result["broken"] == 1 and result["finished"] == 2
+    assert result["summary"]["peak_force_N"]["simulated_mean"] == broken["peak_force_N"]
+    assert result["summary"]["fracture_energy_mJ"]["simulated_mean"] == broken["fracture_energy_mJ"]
+    assert result["unbroken"] == {"end_force_N": [whole["peak_force_N"]], "fracture_energy_J_per_kg": [5000.0]}
+    assert "1 of 2 simulated grains broke" in (out / "report.html").read_text()
 
 
 def test_only_one_stage(quick_study, tmp_path):

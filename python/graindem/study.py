@@ -340,18 +340,26 @@ def _compression(ctx: StudyContext) -> dict:
         row = {"seed": r.seed, "status": r.status, "error": r.error, "run_key": r.key}
         if r.ok:
             curve = np.asarray(r.result["curve"], dtype=float).reshape(-1, 2)
-            row.update({k: r.result[k] for k in ("peak_force_N", "fracture_energy_mJ", "fracture_displacement_mm")},
+            row.update({k: r.result[k] for k in ("broken", "peak_force_N", "fracture_energy_mJ",
+                                                 "fracture_displacement_mm")},
                        curve=curve, **curve_agreement(curve[:, 0], curve[:, 1], exp.displacement_mm, exp.force_N))
         runs.append(row)
+    # A grain that did not break has no fracture peak: its largest force is where the loading
+    # stopped, so the comparison with the experiment's fracture figures uses broken grains only.
+    broken = [r for r in ok if r.result["broken"]]
     summary = {}
     for key, ref in (("peak_force_N", "experimental_peak_force_N"),
                      ("fracture_energy_mJ", "experimental_fracture_energy_mJ")):
-        values = np.array([r.result[key] for r in ok if r.result[key] is not None], dtype=float)
+        values = np.array([r.result[key] for r in broken], dtype=float)
         mean = float(values.mean()) if values.size else float("nan")
         summary[key] = {"simulated_mean": mean, "simulated_sd": float(values.std(ddof=1)) if values.size > 1 else None,
                         "experimental": published[ref],
                         "relative_error_percent": 100.0 * abs(mean - published[ref]) / published[ref]}
-    return {"runs": runs, "summary": summary, "experimental_curve": exp.to_dict(orient="list")}
+    unbroken = [r.result for r in ok if not r.result["broken"]]
+    return {"runs": runs, "summary": summary, "broken": len(broken), "finished": len(ok),
+            "unbroken": {"end_force_N": [u["peak_force_N"] for u in unbroken],
+                         "fracture_energy_J_per_kg": [u["grain_fracture_energy_J_per_kg"] for u in unbroken]},
+            "experimental_curve": exp.to_dict(orient="list")}
 
 
 def _report(ctx: StudyContext) -> dict:

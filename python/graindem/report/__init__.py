@@ -180,9 +180,16 @@ def _compression(c):
     rows = [{"quantity": k, "simulated mean": s["simulated_mean"], "simulated SD": s["simulated_sd"],
              "experimental": s["experimental"], "relative error %": s["relative_error_percent"]}
             for k, s in c["summary"].items()]
-    runs = [{k: x.get(k) for k in ("seed", "status", "peak_force_N", "fracture_energy_mJ",
+    runs = [{k: x.get(k) for k in ("seed", "status", "broken", "peak_force_N", "fracture_energy_mJ",
                                    "fracture_displacement_mm", "rmse_N", "r2", "error")} for x in c["runs"]]
-    return (table(rows, digits=5)
+    un = c["unbroken"]
+    broke = _p(f"{c['broken']} of {c['finished']} simulated grains broke within the loading; the peak force and "
+               "fracture energy above are over those that broke."
+               + (f" The others did not break: the force at the end of loading was "
+                  f"{', '.join(fmt(f, 4) for f in un['end_force_N'])} N, below what their sampled fracture energies "
+                  f"({', '.join(fmt(e, 4) for e in un['fracture_energy_J_per_kg'])} J/kg) need with these contact "
+                  "stiffnesses." if un["end_force_N"] else ""))
+    return (table(rows, digits=5) + broke
             + _p("Per run; RMSE and R² of the force against the experimental curve over the displacements both "
                  "cover:") + table(runs, digits=4))
 
