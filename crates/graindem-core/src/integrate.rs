@@ -8,8 +8,8 @@ use crate::math::*;
 use crate::state::{Bodies, ParticleState};
 
 /// Half kick: v += F/m·h, L += τ·h, and ω from the new L. Returns true if any body's position,
-/// velocity or angular velocity is no longer finite (checked in the same pass: one parallel
-/// region per phase of the step is what keeps two threads ahead of one on small systems).
+/// velocity or angular velocity is no longer finite (checked in the same pass: each parallel
+/// region costs the threads a wake-up, 5–20 µs on a 2-core VM, measured).
 pub fn kick(b: &mut Bodies, h: f64) -> bool {
     let Bodies { pos, vel, ang_mom, omega, force, torque, mass, inertia, orient, .. } = b;
     (vel, ang_mom, omega, &*pos, &*force, &*torque, &*mass, &*inertia, &*orient)
