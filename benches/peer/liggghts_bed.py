@@ -17,10 +17,10 @@ time (graindem's default with clumps). The beds are statistically, not exactly, 
 compare their heights.
 
 Every run is a child process, so each reports its own peak resident memory (graindem's
-includes the Python interpreter and numpy, ~40 MB; MPI runs report none).
+includes Python with numpy and graindem before any particle, printed apart; MPI runs report none).
 
     python benches/peer/liggghts_bed.py --n 10000 --settle 20000 --steps 2000
-    python benches/peer/liggghts_bed.py --n 10000 --grains 2000 --grain-settle 30000
+    python benches/peer/liggghts_bed.py --n --grains 500 --grain-settle 100000   # grains only
 
 LIGGGHTS is installed from Debian if absent (`apt-get install liggghts`).
 """
@@ -72,25 +72,40 @@ def grain_dt() -> float:
     return rayleigh_dt(float(grain_clump().spheres[:, 3].min()), 0.1)
 
 
-def grain_box(n: int) -> tuple[float, float, float]:
-    """Box side, fill height and box height for n grains: a lattice of cells 1.1 grain
-    lengths wide, in a box ~4 layers deep."""
-    cell = 1.1 * GRAIN[0]
+GRAIN_CELL = 1.1 * GRAIN[0]   # lattice cell of the grain fill, wider than a grain in any orientation
+
+
+def grain_box(n: int) -> tuple[int, float, float, float]:
+    """Cells per side, box side, fill height and box height for n grains on a lattice about
+    4 layers deep."""
     side = max(2, math.ceil(math.sqrt(n / 4)))
     layers = math.ceil(n / side**2)
-    return side * cell, layers * cell, (layers + 1) * cell
+    return side, side * GRAIN_CELL, layers * GRAIN_CELL, (layers + 1) * GRAIN_CELL
+
+
+def peak_rss_mb(pid: int) -> float:
+    """The kernel's high-water mark of a process's resident memory (VmHWM), MB."""
+    status = Path(f"/proc/{pid}/status").read_text()
+    return int(re.search(r"VmHWM:\s+(\d+)", status).group(1)) / 1024.0
 
 
 def run_child(cmd: list[str], cwd=None) -> tuple[subprocess.CompletedProcess, float]:
-    """Run a command; its output and its own peak resident memory (MB, from wait4)."""
+    """Run a command; its output and its own peak resident memory (MB), polled until it exits
+    (wait4's ru_maxrss would report the forking parent's size when that is larger: Linux carries
+    it across fork and exec)."""
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         proc = subprocess.Popen(cmd, cwd=cwd, stdout=out, stderr=err, text=True)
-        _, status, usage = os.wait4(proc.pid, 0)
-        proc.returncode = os.waitstatus_to_exitcode(status)
+        peak = 0.0
+        while proc.poll() is None:
+            try:
+                peak = max(peak, peak_rss_mb(proc.pid))
+            except (OSError, AttributeError):   # exited between poll() and the read
+                pass
+            time.sleep(0.05)
         out.seek(0)
         err.seek(0)
         done = subprocess.CompletedProcess(cmd, proc.returncode, out.read(), err.read())
-    return done, usage.ru_maxrss / 1024.0
+    return done, peak
 
 
 def ensure_liggghts() -> str:
@@ -169,7 +184,7 @@ def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: i
             deck = LIGGGHTS_HEAD + LIGGGHTS_SPHERES + LIGGGHTS_RUN
             keys.update(w=w, dt=rayleigh_dt(), domain=f"read_data {d / 'bed.data'}")
         else:
-            w, fill, h = grain_box(n)
+            _, w, fill, h = grain_box(n)
             spheres = " ".join(f"{v:.9e}" for row in grain_clump().spheres for v in row)
             deck = LIGGGHTS_HEAD + LIGGGHTS_GRAINS + LIGGGHTS_RUN
             keys.update(w=w, fill=fill, dt=grain_dt(), nspheres=GRAIN[3], spheres=spheres,
@@ -200,9 +215,8 @@ def graindem_scene(scene: str, n: int, threads: int):
             sim.add_sphere(p, R, wheat)
         sim.dt = rayleigh_dt()
     else:
-        w, fill, h = grain_box(n)
-        clump, cell = grain_clump(), 1.1 * GRAIN[0]
-        side = round(w / cell)
+        side, w, fill, h = grain_box(n)
+        clump, cell = grain_clump(), GRAIN_CELL
         rng = np.random.default_rng(1)
         for k in range(n):
             layer, rest = divmod(k, side * side)
@@ -219,34 +233,37 @@ def graindem_scene(scene: str, n: int, threads: int):
 
 def run_graindem_child(scene: str, n: int, settle: int, steps: int, threads: int) -> None:
     """In a child process: build, settle and time one graindem run; print its result as JSON."""
+    before = peak_rss_mb(os.getpid())   # Python, numpy and graindem, before any particle
     sim, floor = graindem_scene(scene, n, threads)
     sim.run(steps=settle)
     t0 = time.perf_counter()
     sim.run(steps=steps)
     secs = time.perf_counter() - t0
     pairs, _ = sim.contact_statistics()
-    z = sim.positions()[:, 2] if scene == "spheres" else grain_sphere_centres(sim)[:, 2]
+    spheres = n if scene == "spheres" else n * GRAIN[3]
     weight = sim.masses().sum() * 9.81
-    print(json.dumps({"seconds": secs, "spheres": len(z), "contacts_per_sphere": 2 * pairs / len(z),
-                      "bed_height": float(z.max()) + R, "bottom_load_over_weight": floor.force[2] / -weight}))
+    print(json.dumps({"seconds": secs, "spheres": spheres, "contacts_per_sphere": 2 * pairs / spheres,
+                      "positions": sim.positions().tolist(), "orientations": sim.orientations().tolist(),
+                      "bottom_load_over_weight": floor.force[2] / -weight, "rss_before_particles_mb": before}))
 
 
-def grain_sphere_centres(sim) -> np.ndarray:
-    """World centres of every grain's spheres: x + q o q*, q = (w, u) the body orientations."""
-    offsets = grain_clump().spheres[:, :3] - grain_clump().center_of_mass
-    q = sim.orientations()
-    w, u = q[:, :1, None], q[:, None, 1:]
-    o = np.broadcast_to(offsets, (len(q),) + offsets.shape)
-    t = 2 * np.cross(np.broadcast_to(u, o.shape), o)
-    rotated = o + w * t + np.cross(np.broadcast_to(u, o.shape), t)
-    return (sim.positions()[:, None, :] + rotated).reshape(-1, 3)
+def bed_height(scene: str, positions, orientations) -> float:
+    """Highest sphere centre + R, as LIGGGHTS' max z is reported. Computed here, not in the
+    child: the experiments module would add its imports to the child's memory."""
+    if scene == "spheres":
+        return float(np.max(np.asarray(positions)[:, 2])) + R
+    from graindem.experiments.grains import rotation_matrix
+
+    offsets = grain_clump().spheres[:, :3]
+    return max(float((c + offsets @ rotation_matrix(q).T)[:, 2].max()) for c, q in zip(positions, orientations)) + R
 
 
 def run_graindem(scene: str, n: int, settle: int, steps: int, threads: int) -> dict:
     out, rss = run_child([sys.executable, __file__, "--child", scene, str(n), str(settle), str(steps), str(threads)])
     if out.returncode != 0:
         raise RuntimeError(f"graindem run failed: {out.stderr[-2000:]}")
-    return {**json.loads(out.stdout.strip().splitlines()[-1]), "rss_mb": rss}
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    return {**r, "bed_height": bed_height(scene, r.pop("positions"), r.pop("orientations")), "rss_mb": rss}
 
 
 def table(scene: str, n: int, settle: int, steps: int, exe: str) -> None:
@@ -264,7 +281,8 @@ def table(scene: str, n: int, settle: int, steps: int, exe: str) -> None:
     lig1, g1, g2 = rows[0][2], rows[-2][2], rows[-1][2]
     print(f"graindem/LIGGGHTS (1 core): {lig1['seconds'] / g1['seconds']:.2f}x; graindem 2 threads / 1 thread: "
           f"{g1['seconds'] / g2['seconds']:.2f}x; peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f}; "
-          f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}")
+          f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}; graindem's process before any "
+          f"particle: {g1['rss_before_particles_mb']:.0f} MB")
 
 
 def main() -> None:
@@ -277,7 +295,8 @@ def main() -> None:
     ap.add_argument("--settle", type=int, default=20000, help="steps before timing (same for both codes)")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps")
     ap.add_argument("--grains", type=int, nargs="*", default=[], help="grain counts of the multi-sphere scene")
-    ap.add_argument("--grain-settle", type=int, default=30000, help="steps before timing the grains")
+    ap.add_argument("--grain-settle", type=int, default=100000,
+                    help="steps before timing the grains (500 grains are at rest after 100 000; 2 000 are still falling after 30 000)")
     args = ap.parse_args()
     exe = ensure_liggghts()
     print(f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} at the start")
