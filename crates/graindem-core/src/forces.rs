@@ -10,7 +10,8 @@ use crate::geometry::{Wall, WallHit};
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::neighbor::NeighborList;
-use crate::state::{Bodies, Spheres};
+use crate::sphere_view::SphereView;
+use crate::state::Bodies;
 
 /// A contact of one sphere with a wall, with its history.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
@@ -73,8 +74,7 @@ impl PairOutputs {
 
 /// What every contact computation reads.
 pub(crate) struct Context<'a> {
-    pub bodies: &'a Bodies,
-    pub spheres: &'a Spheres,
+    pub views: &'a [SphereView],
     pub table: &'a [Option<MaterialPair>],
     pub nmat: usize,
     pub dt: f64,
@@ -90,6 +90,7 @@ impl Context<'_> {
 }
 
 /// Sphere–sphere contacts of the Verlet list; returns true if an overlap is too deep.
+#[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     let too_deep = AtomicBool::new(false);
     (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, state, out, &i, &j)| {
@@ -106,9 +107,9 @@ pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOut
 /// reset: a touching pair always leaves a positive overlap in it).
 #[inline]
 fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: usize, j: usize, too_deep: &mut bool) -> PairState {
-    let (bodies, spheres) = (ctx.bodies, ctx.spheres);
-    let d = sub(spheres.pos[i], spheres.pos[j]);
-    let (ri, rj) = (spheres.radius[i], spheres.radius[j]);
+    let (a, b) = (&ctx.views[i], &ctx.views[j]);
+    let d = sub(a.pos, b.pos);
+    let (ri, rj) = (a.radius, b.radius);
     let dist2 = norm2(d);
     let cut = ri + rj;
     if dist2 >= cut * cut {
@@ -123,32 +124,29 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: usi
         *too_deep = true;
     }
     let n = scale(d, 1.0 / dist);
-    let (bi, bj) = (spheres.body[i] as usize, spheres.body[j] as usize);
-    let c = sub(spheres.pos[i], scale(n, ri - 0.5 * overlap));
-    let (xi, xj) = (bodies.pos[bi], bodies.pos[bj]);
-    let vi = add(bodies.vel[bi], cross(bodies.omega[bi], sub(c, xi)));
-    let vj = add(bodies.vel[bj], cross(bodies.omega[bj], sub(c, xj)));
-    let mp = ctx.pair(bodies.material[bi], bodies.material[bj]);
-    let (mi, mj) = (bodies.mass[bi], bodies.mass[bj]);
-    let (ii, ij) = (min3(bodies.inertia[bi]), min3(bodies.inertia[bj]));
+    let c = sub(a.pos, scale(n, ri - 0.5 * overlap));
+    let (rho_i, rho_j) = (sub(c, a.centre), sub(c, b.centre));
+    let vi = add(a.vel, cross(a.omega, rho_i));
+    let vj = add(b.vel, cross(b.omega, rho_j));
+    let mp = ctx.pair(a.material, b.material);
     let p = PairParams {
         e_star: mp.e_star,
         g_star: mp.g_star,
         r_star: ri * rj / (ri + rj),
-        m_star: 1.0 / (inv_mass_at(mi, ii, sub(c, xi), n) + inv_mass_at(mj, ij, sub(c, xj), n)),
-        m_star_t: 1.0 / (inv_mass_tangential(mi, ii, sub(c, xi)) + inv_mass_tangential(mj, ij, sub(c, xj))),
+        m_star: 1.0 / (inv_mass_at(a.inv_mass, a.inv_inertia, rho_i, n) + inv_mass_at(b.inv_mass, b.inv_inertia, rho_j, n)),
+        m_star_t: 1.0 / (inv_mass_tangential(a.inv_mass, a.inv_inertia, rho_i) + inv_mass_tangential(b.inv_mass, b.inv_inertia, rho_j)),
         damping: mp.damping,
         friction: mp.friction,
         rolling_friction: mp.rolling_friction,
         rolling_model: mp.rolling_model,
         rolling_damping: mp.rolling_damping,
         rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd {
-            1.0 / (1.0 / (ii + mi * ri * ri) + 1.0 / (ij + mj * rj * rj))
+            1.0 / (1.0 / inertia_about_contact(a) + 1.0 / inertia_about_contact(b))
         } else {
             0.0
         },
     };
-    let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(bodies.omega[bi], bodies.omega[bj]) };
+    let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(a.omega, b.omega) };
     let f = contact_force(&k, &p, h, ctx.dt);
     h.overlap = overlap;
     let (energy_i, energy_j) = if mp.breakable {
@@ -165,24 +163,36 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: usi
     }
 }
 
+/// I + m r² of a sphere's body about a point on the sphere's surface (EPSD rolling inertia).
+#[inline]
+fn inertia_about_contact(v: &SphereView) -> f64 {
+    1.0 / v.inv_inertia + v.radius * v.radius / v.inv_mass
+}
+
 /// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
 pub type WallMask = u64;
 
 /// Sphere–wall contacts; `near[s]` masks the walls worth testing for sphere s (moving walls are
 /// always tested). Returns true if an overlap is too deep.
+#[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[WallMask], contacts: &mut [Vec<WallContact>]) -> bool {
     let too_deep = AtomicBool::new(false);
-    let (bodies, spheres) = (ctx.bodies, ctx.spheres);
-    contacts.par_iter_mut().enumerate().for_each_init(
+    // Most spheres of a bed are out of every static wall's reach: they are skipped at once
+    // unless a wall moves (or there are more walls than the mask holds).
+    let test_all = walls.len() > 64 || walls.iter().any(|w| w.enabled && w.motion.is_moving());
+    (contacts, ctx.views, near).into_par_iter().for_each_init(
         || (Vec::<u32>::new(), Vec::<WallHit>::new(), Vec::<WallContact>::new()),
-        |(scratch, hits, old), (s, contacts)| {
+        |(scratch, hits, old), (contacts, v, &near)| {
+            if near == 0 && !test_all {
+                contacts.clear();
+                return;
+            }
             // Keep last step's contacts (for their history) in a buffer reused across spheres.
             std::mem::swap(contacts, old);
             contacts.clear();
-            let (c, r) = (spheres.pos[s], spheres.radius[s]);
-            let b = spheres.body[s] as usize;
+            let (c, r) = (v.pos, v.radius);
             for (wi, w) in walls.iter().enumerate() {
-                let masked_out = wi < 64 && near[s] & (1u64 << wi) == 0 && !w.motion.is_moving();
+                let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !w.motion.is_moving();
                 if !w.enabled || masked_out {
                     continue;
                 }
@@ -197,33 +207,31 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                         .find(|o| o.wall == wi as u32 && o.feature == hit.feature)
                         .map(|o| o.history)
                         .unwrap_or_default();
-                    let mp = ctx.pair(bodies.material[b], w.material);
-                    let m = bodies.mass[b];
-                    let ii = min3(bodies.inertia[b]);
-                    let xb = bodies.pos[b];
+                    let mp = ctx.pair(v.material, w.material);
                     // Contact point halfway into the overlap, as for sphere pairs: the lever
                     // arm of the tangential force is R − δ/2.
                     let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
+                    let rho = sub(cp, v.centre);
                     let p = PairParams {
                         e_star: mp.e_star,
                         g_star: mp.g_star,
                         r_star: r,
-                        m_star: 1.0 / inv_mass_at(m, ii, sub(cp, xb), hit.normal),
-                        m_star_t: 1.0 / inv_mass_tangential(m, ii, sub(cp, xb)),
+                        m_star: 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal),
+                        m_star_t: 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho),
                         damping: mp.damping,
                         friction: mp.friction,
                         rolling_friction: mp.rolling_friction,
                         rolling_model: mp.rolling_model,
                         rolling_damping: mp.rolling_damping,
-                        rolling_inertia_contact: ii + m * r * r,
+                        rolling_inertia_contact: inertia_about_contact(v),
                     };
-                    let vp = add(bodies.vel[b], cross(bodies.omega[b], sub(cp, xb)));
+                    let vp = add(v.vel, cross(v.omega, rho));
                     let vw = w.motion.point_velocity(w.motion.velocity_at(time), cp);
                     let k = ContactKinematics {
                         normal: hit.normal,
                         overlap: hit.overlap,
                         rel_vel: sub(vp, vw),
-                        rel_omega: sub(bodies.omega[b], w.motion.omega),
+                        rel_omega: sub(v.omega, w.motion.omega),
                     };
                     let f = contact_force(&k, &p, &mut hist, ctx.dt);
                     hist.overlap = hit.overlap;
@@ -233,7 +241,7 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                     } else {
                         0.0
                     };
-                    let lever = cross(sub(cp, xb), f.force);
+                    let lever = cross(rho, f.force);
                     let (torque_body, rolling) =
                         if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
                     contacts.push(WallContact {
@@ -281,6 +289,7 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
 /// contacts are limited together so they cannot reverse its spin within the step (each alone
 /// may, and with several contacts the overshoots compound into a growing oscillation).
 #[allow(clippy::too_many_arguments)]
+#[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn gather(
     gravity: Vec3,
     dt: f64,
@@ -368,14 +377,14 @@ impl BodySums {
 
 /// 1/m + |ρ × d|²/I of a body (smallest principal moment I) for a unit force along d at lever ρ.
 #[inline]
-fn inv_mass_at(m: f64, i_min: f64, rho: Vec3, d: Vec3) -> f64 {
-    1.0 / m + norm2(cross(rho, d)) / i_min
+fn inv_mass_at(inv_m: f64, inv_i: f64, rho: Vec3, d: Vec3) -> f64 {
+    inv_m + norm2(cross(rho, d)) * inv_i
 }
 
 /// The same for a force in the tangent plane: the lever is then perpendicular, |ρ|²/I.
 #[inline]
-fn inv_mass_tangential(m: f64, i_min: f64, rho: Vec3) -> f64 {
-    1.0 / m + norm2(rho) / i_min
+fn inv_mass_tangential(inv_m: f64, inv_i: f64, rho: Vec3) -> f64 {
+    inv_m + norm2(rho) * inv_i
 }
 
 #[inline]

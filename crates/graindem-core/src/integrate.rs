@@ -30,7 +30,8 @@ fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64,
 }
 
 /// Half kick then full drift (the first half of a velocity-Verlet step) in one pass over the
-/// bodies: x += v·dt, orientation advanced; then the sphere world positions.
+/// bodies: x += v·dt, orientation advanced. The spheres follow in the force computation's
+/// first pass ([`crate::sphere_view::refresh`]), which reads the bodies anyway.
 pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, .. } = &mut state.bodies;
     (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().for_each(
@@ -46,7 +47,6 @@ pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
             }
         },
     );
-    update_sphere_positions(state);
 }
 
 pub fn update_sphere_positions(state: &mut ParticleState) {

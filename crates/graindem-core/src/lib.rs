@@ -14,6 +14,7 @@ pub mod math;
 pub mod neighbor;
 pub mod shape;
 pub mod simulation;
+mod sphere_view;
 pub mod state;
 
 pub use error::SimError;

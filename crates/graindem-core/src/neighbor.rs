@@ -30,15 +30,6 @@ impl NeighborList {
         self.partner.is_empty()
     }
 
-    /// True when some sphere moved more than skin/2 since the build (or the sphere count changed).
-    pub fn stale(&self, pos: &[Vec3], skin: f64) -> bool {
-        if self.ref_pos.len() != pos.len() {
-            return true;
-        }
-        let lim2 = 0.25 * skin * skin;
-        pos.par_iter().zip(self.ref_pos.par_iter()).any(|(p, q)| norm2(sub(*p, *q)) > lim2)
-    }
-
     /// Rebuild from scratch. `sphere_map` maps the old sphere indices to the new ones (after a
     /// reorder), so the history of pairs still in range is kept.
     pub fn rebuild(&mut self, pos: &[Vec3], radius: &[f64], body: &[u32], skin: f64, sphere_map: Option<&[u32]>) {

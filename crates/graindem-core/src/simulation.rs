@@ -17,6 +17,7 @@ use crate::material::{Interaction, Material};
 use crate::math::*;
 use crate::neighbor::{CellGrid, NeighborList};
 use crate::shape::MassProperties;
+use crate::sphere_view::{self, SphereView};
 use crate::state::{BodySpec, ParticleState};
 
 /// Default time step as a fraction of the smallest Rayleigh time.
@@ -64,6 +65,9 @@ pub struct Simulation {
     pub vtk: Option<VtkOutput>,
     #[serde(skip)]
     pair_out: PairOutputs,
+    /// What the contacts read of each sphere, refreshed every step.
+    #[serde(skip)]
+    views: Vec<SphereView>,
     #[serde(skip)]
     pair_table: Vec<Option<MaterialPair>>,
     /// Strain energy each body holds in its contacts (J), from the last force computation.
@@ -97,6 +101,7 @@ impl Simulation {
             fines_mass: 0.0,
             vtk: None,
             pair_out: PairOutputs::default(),
+            views: Vec::new(),
             pair_table: Vec::new(),
             absorbed: Vec::new(),
         })
@@ -470,11 +475,7 @@ impl Simulation {
         ))
     }
 
-    fn maybe_rebuild(&mut self) {
-        let stale = self.rebuild_requested || self.nlist.stale(&self.particles.spheres.pos, self.skin);
-        if !stale {
-            return;
-        }
+    fn rebuild_list(&mut self) {
         let mut map = None;
         if self.nlist.builds % REORDER_EVERY == 0 {
             map = Some(self.reorder_spatially());
@@ -510,10 +511,14 @@ impl Simulation {
     }
 
     fn compute_forces(&mut self) -> Result<(), SimError> {
-        self.maybe_rebuild();
+        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin);
+        if stale || self.rebuild_requested {
+            self.rebuild_list();
+            // The rebuild may have reordered the spheres.
+            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin);
+        }
         let ctx = forces::Context {
-            bodies: &self.particles.bodies,
-            spheres: &self.particles.spheres,
+            views: &self.views,
             table: &self.pair_table,
             nmat: self.materials.len(),
             dt: self.dt,

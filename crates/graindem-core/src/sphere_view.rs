@@ -1,0 +1,53 @@
+//! What a contact reads of a sphere and of its body, packed into one 128-byte record per sphere
+//! and refreshed once per step. The pair loop then loads two records per pair instead of some
+//! twenty values from separate arrays, each behind its own bounds check.
+use rayon::prelude::*;
+
+use crate::math::*;
+use crate::state::ParticleState;
+
+#[derive(Clone, Copy, Default)]
+#[repr(C)]
+pub(crate) struct SphereView {
+    /// Centre in the world frame.
+    pub pos: Vec3,
+    pub radius: f64,
+    /// The body's centre of mass (the sphere's centre for a single sphere).
+    pub centre: Vec3,
+    pub inv_mass: f64,
+    pub vel: Vec3,
+    /// 1 / the body's smallest principal moment of inertia.
+    pub inv_inertia: f64,
+    pub omega: Vec3,
+    pub material: u32,
+}
+
+/// Moves the spheres with their bodies (world position from the body's pose), refreshes their
+/// views and says whether any sphere moved more than skin/2 from `ref_pos` (or the sphere count
+/// changed): the neighbour list is then stale. One pass, so one parallel region per step.
+pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64) -> bool {
+    let b = &state.bodies;
+    let s = &mut state.spheres;
+    let n = s.pos.len();
+    views.resize(n, SphereView::default());
+    let count_changed = ref_pos.len() != n;
+    let lim2 = 0.25 * skin * skin;
+    (&mut s.pos, &mut *views, &s.body, &s.offset, &s.radius).into_par_iter().enumerate().map(|(k, (p, v, body, offset, r))| {
+        let i = *body as usize;
+        let centre = b.pos[i];
+        // A single sphere sits at its centre of mass: no rotation to apply.
+        *p = if *offset == ZERO { centre } else { add(centre, rotate(b.orient[i], *offset)) };
+        *v = SphereView {
+            pos: *p,
+            radius: *r,
+            centre,
+            inv_mass: 1.0 / b.mass[i],
+            vel: b.vel[i],
+            inv_inertia: 1.0 / crate::forces::min3(b.inertia[i]),
+            omega: b.omega[i],
+            material: b.material[i],
+        };
+        !count_changed && norm2(sub(*p, ref_pos[k])) > lim2
+    })
+    .reduce(|| count_changed, |a, c| a || c)
+}
