@@ -10,6 +10,7 @@ use crate::geometry::{Wall, WallHit};
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::neighbor::NeighborList;
+use crate::parallel::{MIN_ITEMS, MIN_PAIRS};
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
 
@@ -93,7 +94,7 @@ impl Context<'_> {
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     let too_deep = AtomicBool::new(false);
-    (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().for_each(|(h, state, out, &i, &j)| {
+    (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().with_min_len(MIN_PAIRS).for_each(|(h, state, out, &i, &j)| {
         let mut deep = false;
         *state = pair_contact(ctx, h, out, i as usize, j as usize, &mut deep);
         if deep {
@@ -180,7 +181,7 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
     // Most spheres of a bed are out of every static wall's reach: they are skipped at once
     // unless a wall moves (or there are more walls than the mask holds).
     let test_all = walls.len() > 64 || walls.iter().any(|w| w.enabled && w.motion.is_moving());
-    (contacts, ctx.views, near).into_par_iter().for_each_init(
+    (contacts, ctx.views, near).into_par_iter().with_min_len(MIN_ITEMS).for_each_init(
         || (Vec::<u32>::new(), Vec::<WallHit>::new(), Vec::<WallContact>::new()),
         |(scratch, hits, old), (contacts, v, &near)| {
             if near == 0 && !test_all {
@@ -302,7 +303,7 @@ pub(crate) fn gather(
     walls: &mut [Wall],
 ) {
     absorbed.resize(b.len(), 0.0);
-    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.pos, &b.first, &b.count, &b.inertia, &b.omega).into_par_iter().for_each(
+    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.pos, &b.first, &b.count, &b.inertia, &b.omega).into_par_iter().with_min_len(MIN_ITEMS).for_each(
         |(f, t, u, m, x, first, count, inertia, omega)| {
             let mut sum = BodySums { force: scale(gravity, *m), torque: ZERO, rolling: ZERO, energy: 0.0 };
             for s in *first as usize..(*first + *count) as usize {

@@ -5,6 +5,7 @@
 use rayon::prelude::*;
 
 use crate::math::*;
+use crate::parallel::MIN_ITEMS;
 use crate::state::{Bodies, ParticleState};
 
 /// Half kick: v += F/m·h, L += τ·h, and ω from the new L. Returns true if any body's position,
@@ -14,6 +15,7 @@ pub fn kick(b: &mut Bodies, h: f64) -> bool {
     let Bodies { pos, vel, ang_mom, omega, force, torque, mass, inertia, orient, .. } = b;
     (vel, ang_mom, omega, &*pos, &*force, &*torque, &*mass, &*inertia, &*orient)
         .into_par_iter()
+        .with_min_len(MIN_ITEMS)
         .map(|(v, l, w, x, f, t, m, i, q)| {
             kick_body(v, l, w, *f, *t, *m, *i, *q, h);
             !(is_finite(*x) && is_finite(*v) && is_finite(*w))
@@ -34,7 +36,7 @@ fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64,
 /// first pass ([`crate::sphere_view::refresh`]), which reads the bodies anyway.
 pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, .. } = &mut state.bodies;
-    (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().for_each(
+    (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().with_min_len(MIN_ITEMS).for_each(
         |(x, v, q, l, w, i, n, f, t, m)| {
             kick_body(v, l, w, *f, *t, *m, *i, *q, h);
             axpy(x, dt, *v);
@@ -52,7 +54,7 @@ pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
 pub fn update_sphere_positions(state: &mut ParticleState) {
     let (bp, bq) = (&state.bodies.pos, &state.bodies.orient);
     let s = &mut state.spheres;
-    (&mut s.pos, &s.body, &s.offset).into_par_iter().for_each(|(p, b, o)| {
+    (&mut s.pos, &s.body, &s.offset).into_par_iter().with_min_len(MIN_ITEMS).for_each(|(p, b, o)| {
         let b = *b as usize;
         *p = add(bp[b], rotate(bq[b], *o));
     });

@@ -407,7 +407,15 @@ impl Simulation {
 
     /// Advance `steps` steps; `on_step` is called after each with the step count so far and may
     /// stop the run early by returning false.
-    pub fn run(&mut self, steps: u64, mut on_step: impl FnMut(&Simulation, u64) -> bool) -> Result<(), SimError> {
+    pub fn run(&mut self, steps: u64, on_step: impl FnMut(&Simulation, u64) -> bool + Send) -> Result<(), SimError> {
+        // The loop runs on a thread of the pool, so each step's parallel loops start inside it.
+        // Called from outside, every loop would otherwise hand its work to the pool and sleep
+        // until it is done: a wake-up and a sleep per loop, six loops a step, which took more
+        // than half the wall time of a 750-sphere run (measured).
+        rayon::scope(|_| self.run_steps(steps, on_step))
+    }
+
+    fn run_steps(&mut self, steps: u64, mut on_step: impl FnMut(&Simulation, u64) -> bool) -> Result<(), SimError> {
         if self.particles.bodies.is_empty() {
             for _ in 0..steps {
                 self.advance_walls();

@@ -4,6 +4,7 @@
 use rayon::prelude::*;
 
 use crate::math::*;
+use crate::parallel::MIN_ITEMS;
 use crate::state::ParticleState;
 
 #[derive(Clone, Copy, Default)]
@@ -32,7 +33,7 @@ pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, re
     views.resize(n, SphereView::default());
     let count_changed = ref_pos.len() != n;
     let lim2 = 0.25 * skin * skin;
-    (&mut s.pos, &mut *views, &s.body, &s.offset, &s.radius).into_par_iter().enumerate().map(|(k, (p, v, body, offset, r))| {
+    (&mut s.pos, &mut *views, &s.body, &s.offset, &s.radius).into_par_iter().with_min_len(MIN_ITEMS).enumerate().map(|(k, (p, v, body, offset, r))| {
         let i = *body as usize;
         let centre = b.pos[i];
         // A single sphere sits at its centre of mass: no rotation to apply.
