@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.optimize import brentq
 
 from graindem import _core
 
@@ -90,6 +89,9 @@ class Clump:
             raise ValueError(
                 f"Clump.ellipsoid expects length >= width >= thickness; got {length}, {width}, {thickness} m"
             )
+        # scipy costs ~50 MB and 0.6 s at import: loaded only where a clump is fitted.
+        from scipy.optimize import brentq
+
         a = 0.5 * length
         target = math.pi / 6.0 * length * width * thickness
         r_mean = 0.5 * math.sqrt(width * thickness)

@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
 use crate::geometry::{Wall, WallHit};
+use crate::integrate;
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::neighbor::NeighborList;
@@ -134,7 +135,7 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: usi
         e_star: mp.e_star,
         g_star: mp.g_star,
         r_star: ri * rj / (ri + rj),
-        m_star: 1.0 / (inv_mass_at(a.inv_mass, a.inv_inertia, rho_i, n) + inv_mass_at(b.inv_mass, b.inv_inertia, rho_j, n)),
+        m_star: 1.0 / (inv_mass_normal(a, rho_i, n) + inv_mass_normal(b, rho_j, n)),
         m_star_t: 1.0 / (inv_mass_tangential(a.inv_mass, a.inv_inertia, rho_i) + inv_mass_tangential(b.inv_mass, b.inv_inertia, rho_j)),
         damping: mp.damping,
         friction: mp.friction,
@@ -161,6 +162,17 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: usi
         PairState::ConstantRolling
     } else {
         PairState::Elastic
+    }
+}
+
+/// 1/m + |ρ × n|²/I of a sphere's body for a unit force along the contact normal n; ρ ∥ n for a
+/// single sphere, whose lever term is then zero (and skipped).
+#[inline]
+fn inv_mass_normal(v: &SphereView, rho: Vec3, n: Vec3) -> f64 {
+    if v.single {
+        v.inv_mass
+    } else {
+        inv_mass_at(v.inv_mass, v.inv_inertia, rho, n)
     }
 }
 
@@ -286,7 +298,9 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
 }
 
 /// Per-body sums of pair and wall contributions plus gravity, in a fixed order; also each
-/// body's strain energy (J) and the walls' loads. The constant rolling torques of all a body's
+/// body's strain energy (J) and the walls' loads. With `kick = Some(h)` each body then gets its
+/// half kick in the same pass (one pass over the bodies fewer a step); returns true if a body's
+/// state is then no longer finite. The constant rolling torques of all a body's
 /// contacts are limited together so they cannot reverse its spin within the step (each alone
 /// may, and with several contacts the overshoots compound into a growing oscillation).
 #[allow(clippy::too_many_arguments)]
@@ -294,6 +308,7 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
 pub(crate) fn gather(
     gravity: Vec3,
     dt: f64,
+    kick: Option<f64>,
     nl: &NeighborList,
     po: &PairOutputs,
     radius: &[f64],
@@ -301,17 +316,21 @@ pub(crate) fn gather(
     b: &mut Bodies,
     absorbed: &mut Vec<f64>,
     walls: &mut [Wall],
-) {
+) -> bool {
     absorbed.resize(b.len(), 0.0);
-    (&mut b.force, &mut b.torque, absorbed, &b.mass, &b.pos, &b.first, &b.count, &b.inertia, &b.omega).into_par_iter().with_min_len(MIN_ITEMS).for_each(
-        |(f, t, u, m, x, first, count, inertia, omega)| {
+    let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = b;
+    let bodies = (force, torque, absorbed, &*mass, &*pos, &*first, &*count, &*inertia, omega, vel, ang_mom, &*orient);
+    let non_finite = bodies.into_par_iter().with_min_len(MIN_ITEMS).map(
+        |(f, t, u, m, x, first, count, inertia, omega, v, l, q)| {
             let mut sum = BodySums { force: scale(gravity, *m), torque: ZERO, rolling: ZERO, energy: 0.0 };
             for s in *first as usize..(*first + *count) as usize {
-                for k in nl.start[s] as usize..nl.start[s + 1] as usize {
-                    sum.add_pair(po, k, *x, radius[s], 1.0);
+                let lever = radius[s];
+                let own = nl.start[s] as usize..nl.start[s + 1] as usize;
+                for (state, o) in po.state[own.clone()].iter().zip(&po.out[own]) {
+                    sum.add_pair(*state, o, *x, lever, 1.0);
                 }
-                for r in nl.rstart[s] as usize..nl.rstart[s + 1] as usize {
-                    sum.add_pair(po, nl.rslot[r] as usize, *x, radius[s], -1.0);
+                for &k in &nl.rslot[nl.rstart[s] as usize..nl.rstart[s + 1] as usize] {
+                    sum.add_pair(po.state[k as usize], &po.out[k as usize], *x, lever, -1.0);
                 }
                 for c in &wc[s] {
                     sum.force = add(sum.force, c.force);
@@ -329,8 +348,16 @@ pub(crate) fn gather(
             *f = fs;
             *t = ts;
             *u = us;
+            match kick {
+                Some(h) => {
+                    integrate::kick_body(v, l, omega, fs, ts, *m, *inertia, *q, h);
+                    !(is_finite(*x) && is_finite(*v) && is_finite(*omega))
+                }
+                None => false,
+            }
         },
-    );
+    )
+    .reduce(|| false, |a, c| a || c);
     for w in walls.iter_mut() {
         w.force = ZERO;
         w.torque = ZERO;
@@ -343,6 +370,7 @@ pub(crate) fn gather(
             w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
         }
     }
+    non_finite
 }
 
 /// What the gather adds up for one body.
@@ -355,15 +383,13 @@ struct BodySums {
 }
 
 impl BodySums {
-    /// Entry k of the pair list, seen from its first sphere (side = 1) or its second (−1; the
-    /// force and elastic torque reverse, exactly); x is the body's centre, lever its sphere's radius.
+    /// A pair-list entry, seen from its first sphere (side = 1) or its second (−1; the force and
+    /// elastic torque reverse, exactly); x is the body's centre, lever its sphere's radius.
     #[inline]
-    fn add_pair(&mut self, po: &PairOutputs, k: usize, x: Vec3, lever: f64, side: f64) {
-        let state = po.state[k];
+    fn add_pair(&mut self, state: PairState, o: &PairOut, x: Vec3, lever: f64, side: f64) {
         if state == PairState::Apart {
             return;
         }
-        let o = &po.out[k];
         let f = scale(o.force, side);
         self.force = add(self.force, f);
         self.torque = add(self.torque, cross(sub(o.point, x), f));

@@ -8,24 +8,12 @@ use crate::math::*;
 use crate::parallel::MIN_ITEMS;
 use crate::state::{Bodies, ParticleState};
 
-/// Half kick: v += F/m·h, L += τ·h, and ω from the new L. Returns true if any body's position,
-/// velocity or angular velocity is no longer finite (checked in the same pass: each parallel
-/// region costs the threads a wake-up, 5–20 µs on a 2-core VM, measured).
-pub fn kick(b: &mut Bodies, h: f64) -> bool {
-    let Bodies { pos, vel, ang_mom, omega, force, torque, mass, inertia, orient, .. } = b;
-    (vel, ang_mom, omega, &*pos, &*force, &*torque, &*mass, &*inertia, &*orient)
-        .into_par_iter()
-        .with_min_len(MIN_ITEMS)
-        .map(|(v, l, w, x, f, t, m, i, q)| {
-            kick_body(v, l, w, *f, *t, *m, *i, *q, h);
-            !(is_finite(*x) && is_finite(*v) && is_finite(*w))
-        })
-        .reduce(|| false, |a, b| a || b)
-}
-
+/// Half kick of one body: v += F/m·h, L += τ·h, and ω from the new L. The second half kick of a
+/// step is applied in the force gather ([`crate::forces::gather`]), which holds each body's new
+/// force and torque: one pass over the bodies fewer a step.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64, i: Vec3, q: Quat, h: f64) {
+pub(crate) fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64, i: Vec3, q: Quat, h: f64) {
     axpy(v, h / m, f);
     axpy(l, h, t);
     *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(q, i, *l) };

@@ -426,7 +426,7 @@ impl Simulation {
         }
         self.check_ready()?;
         if !self.forces_valid {
-            self.compute_forces()?;
+            self.compute_forces(None)?;
             self.forces_valid = true;
         }
         for k in 0..steps {
@@ -461,8 +461,7 @@ impl Simulation {
         self.advance_walls();
         self.time += self.dt;
         self.step += 1;
-        self.compute_forces()?;
-        if integrate::kick(&mut self.particles.bodies, h) {
+        if self.compute_forces(Some(h))? {
             return Err(self.non_finite_error());
         }
         if self.update_breakage() && self.dt_user && self.dt > self.rayleigh_time() {
@@ -518,7 +517,9 @@ impl Simulation {
         map
     }
 
-    fn compute_forces(&mut self) -> Result<(), SimError> {
+    /// Forces and torques of the current state; with `kick = Some(h)` each body also gets its
+    /// half kick in the same pass. Returns true if a body's state is no longer finite.
+    fn compute_forces(&mut self, kick: Option<f64>) -> Result<bool, SimError> {
         let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin);
         if stale || self.rebuild_requested {
             self.rebuild_list();
@@ -537,9 +538,10 @@ impl Simulation {
         if deep_pair || deep_wall {
             return Err(self.overlap_error());
         }
-        forces::gather(
+        let non_finite = forces::gather(
             self.gravity,
             self.dt,
+            kick,
             &self.nlist,
             &self.pair_out,
             &self.particles.spheres.radius,
@@ -548,7 +550,7 @@ impl Simulation {
             &mut self.absorbed,
             &mut self.walls,
         );
-        Ok(())
+        Ok(non_finite)
     }
 
     /// Tavares: break bodies whose contact energy reached their fracture energy; damage those

@@ -21,6 +21,8 @@ pub(crate) struct SphereView {
     pub inv_inertia: f64,
     pub omega: Vec3,
     pub material: u32,
+    /// The body is this one sphere: every contact force points through its centre of mass.
+    pub single: bool,
 }
 
 /// Moves the spheres with their bodies (world position from the body's pose), refreshes their
@@ -47,6 +49,7 @@ pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, re
             inv_inertia: 1.0 / crate::forces::min3(b.inertia[i]),
             omega: b.omega[i],
             material: b.material[i],
+            single: b.count[i] == 1,
         };
         !count_changed && norm2(sub(*p, ref_pos[k])) > lim2
     })
