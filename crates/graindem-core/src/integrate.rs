@@ -39,12 +39,14 @@ pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
     );
 }
 
+/// Sphere world positions from their bodies (after a body is moved by hand; a step does this in
+/// [`crate::sphere_view::refresh`]).
 pub fn update_sphere_positions(state: &mut ParticleState) {
     let (bp, bq) = (&state.bodies.pos, &state.bodies.orient);
     let s = &mut state.spheres;
     (&mut s.pos, &s.body, &s.offset).into_par_iter().with_min_len(MIN_ITEMS).for_each(|(p, b, o)| {
         let b = *b as usize;
-        *p = add(bp[b], rotate(bq[b], *o));
+        *p = crate::sphere_view::world_position(bp[b], bq[b], *o);
     });
 }
 

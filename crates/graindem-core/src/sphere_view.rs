@@ -25,6 +25,17 @@ pub(crate) struct SphereView {
     pub single: bool,
 }
 
+/// A sphere's centre in the world frame from its body's pose and its offset in the body frame.
+#[inline]
+pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
+    // A single sphere sits at its centre of mass: no rotation to apply.
+    if offset == ZERO {
+        centre
+    } else {
+        add(centre, rotate(orient, offset))
+    }
+}
+
 /// Moves the spheres with their bodies (world position from the body's pose), refreshes their
 /// views and says whether any sphere moved more than skin/2 from `ref_pos` (or the sphere count
 /// changed): the neighbour list is then stale. One pass, so one parallel region per step.
@@ -38,8 +49,7 @@ pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, re
     (&mut s.pos, &mut *views, &s.body, &s.offset, &s.radius).into_par_iter().with_min_len(MIN_ITEMS).enumerate().map(|(k, (p, v, body, offset, r))| {
         let i = *body as usize;
         let centre = b.pos[i];
-        // A single sphere sits at its centre of mass: no rotation to apply.
-        *p = if *offset == ZERO { centre } else { add(centre, rotate(b.orient[i], *offset)) };
+        *p = world_position(centre, b.orient[i], *offset);
         *v = SphereView {
             pos: *p,
             radius: *r,
