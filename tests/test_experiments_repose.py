@@ -24,15 +24,20 @@ def check_mass(r, mass=9e-3):
 
 
 SEEDS = (1, 2, 3)
+# Rolling friction's effect on the lower cone is about the size of the seed scatter of a pile
+# this small, so those two cases get ten seeds (each run takes a few seconds).
+ROLLING_SEEDS = tuple(range(1, 11))
 
 
 @pytest.fixture(scope="module")
 def runs():
-    """One frictionless run and three seeds of each frictional case: a pile of ~140 spheres
+    """One frictionless run and several seeds of each frictional case: a pile of ~140 spheres
     scatters by 2-5 deg from seed to seed, more than some of the effects compared below."""
     out = {"frictionless": [run_experiment("repose", spheres(0.0, 0.0))]}
-    for name, mu in {"low_sliding": (0.1, 0.0), "sliding": (0.5, 0.0), "sliding_rolling": (0.5, 0.3)}.items():
-        out[name] = [run_experiment("repose", spheres(*mu), seed=s) for s in SEEDS]
+    cases = {"low_sliding": ((0.1, 0.0), SEEDS), "sliding": ((0.5, 0.0), ROLLING_SEEDS),
+             "sliding_rolling": ((0.5, 0.3), ROLLING_SEEDS)}
+    for name, (mu, seeds) in cases.items():
+        out[name] = [run_experiment("repose", spheres(*mu), seed=s) for s in seeds]
     return out
 
 
@@ -54,15 +59,16 @@ def test_frictionless_spheres_make_a_flat_pile(runs):
 
 def test_angle_rises_with_sliding_and_rolling_friction(runs):
     # Sliding friction is what holds the slope left in the upper box (at mu = 0.1 it empties
-    # flat); rolling friction is what steepens the free cone in the lower box (with sliding
-    # alone its spheres roll down to ~19 deg whatever mu). Means over seeds 1-3, measured:
-    # upper 0 -> 6.9 deg, lower 19.0 -> 24.2 deg (seed SD of such a mean 1-2 deg); the bounds
-    # ask for about half of each effect. The overall angle of a single seed does not order
-    # reliably at this size (sliding 13.3 +- 1.2 deg, sliding + rolling 16.2 +- 4.2 deg).
+    # flat); rolling friction is what steepens the free cone in the lower box. Measured, means
+    # over seeds: upper 0 deg (mu = 0.1, seeds 1-3) -> 7.8 deg (mu = 0.5, seeds 1-10; every
+    # seed 4.9-10.3); lower 22.8 -> 27.2 deg with rolling friction (seeds 1-10, seed SD 2.2 and
+    # 5.1 deg, so the difference of the means is 4.4 +- 1.8 deg): the second bound asks only
+    # for its sign. Three seeds were not enough for it: an engine change that only moved the
+    # last bits of the forces turned the three-seed means from 19.0 -> 24.2 into 24.7 -> 23.9.
     upper = {k: mean_pile_angle(runs[k], "upper") for k in ("low_sliding", "sliding")}
     lower = {k: mean_pile_angle(runs[k], "lower") for k in ("sliding", "sliding_rolling")}
     assert upper["low_sliding"] + 3.0 < upper["sliding"], upper
-    assert lower["sliding"] + 2.5 < lower["sliding_rolling"], lower
+    assert lower["sliding"] < lower["sliding_rolling"], lower
 
 
 def test_run_folder(tmp_path):

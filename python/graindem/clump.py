@@ -89,9 +89,6 @@ class Clump:
             raise ValueError(
                 f"Clump.ellipsoid expects length >= width >= thickness; got {length}, {width}, {thickness} m"
             )
-        # scipy costs ~50 MB and 0.6 s at import: loaded only where a clump is fitted.
-        from scipy.optimize import brentq
-
         a = 0.5 * length
         target = math.pi / 6.0 * length * width * thickness
         r_mean = 0.5 * math.sqrt(width * thickness)
@@ -103,7 +100,7 @@ class Clump:
         def spheres_for(s: float) -> np.ndarray:
             # End position p from p + r_end(p) = a, with r_end = s·r_mean·√(1 − (p/a)²).
             # p = a is a spurious root (a sphere of radius 0 at the tip); bracket below it.
-            p = brentq(lambda p: p + s * r_mean * math.sqrt(max(0.0, 1 - (p / a) ** 2)) - a, 0.0, a * (1 - 1e-10))
+            p = _bracketed_root(lambda p: p + s * r_mean * math.sqrt(max(0.0, 1 - (p / a) ** 2)) - a, 0.0, a * (1 - 1e-10))
             x = np.linspace(-p, p, n)
             r = s * r_mean * np.sqrt(np.clip(1 - (x / a) ** 2, 0.0, None))
             return np.column_stack([x, np.zeros(n), np.zeros(n), r])
@@ -112,10 +109,42 @@ class Clump:
             return cls(spheres_for(s), 200).volume - target
 
         # s·r_mean < a keeps the end spheres inside the length (root bracket above exists).
-        s = brentq(volume_gap, 0.3, 0.999 * a / r_mean, xtol=1e-6)
+        s = _bracketed_root(volume_gap, 0.3, 0.999 * a / r_mean, xtol=1e-6)
         c = cls(spheres_for(s), resolution)
         c.fit = _fit_errors(c, length, width, thickness, target)
         return c
+
+
+def _bracketed_root(f, lo: float, hi: float, xtol: float = 1e-15) -> float:
+    """Root of f in [lo, hi], where f changes sign: regula falsi with the Illinois correction
+    (superlinear, ~10 evaluations of the clump volume), bisection where a step would leave the
+    bracket. Here rather than scipy's brentq, so a simulation with clumps does not load scipy
+    (~50 MB of resident memory)."""
+    f_lo, f_hi = f(lo), f(hi)
+    if f_lo == 0.0:
+        return lo
+    if f_hi == 0.0:
+        return hi
+    if (f_lo > 0) == (f_hi > 0):
+        raise ValueError(f"no sign change of the fit residual on [{lo}, {hi}]: {f_lo}, {f_hi}")
+    x_prev, last = math.inf, 0
+    for _ in range(200):
+        x = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        if not lo < x < hi:
+            x = 0.5 * (lo + hi)
+        f_x = f(x)
+        if f_x == 0.0 or abs(x - x_prev) <= xtol or hi - lo <= xtol:
+            return x
+        x_prev = x
+        if (f_x > 0) == (f_hi > 0):
+            hi, f_hi = x, f_x
+            f_lo = 0.5 * f_lo if last == 1 else f_lo  # the same end twice: halve the other's weight
+            last = 1
+        else:
+            lo, f_lo = x, f_x
+            f_hi = 0.5 * f_hi if last == -1 else f_hi
+            last = -1
+    return 0.5 * (lo + hi)
 
 
 def _fit_errors(c: Clump, length: float, width: float, thickness: float, target: float) -> EllipsoidFit:
