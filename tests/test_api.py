@@ -280,12 +280,22 @@ def test_results_do_not_depend_on_thread_count():
     for threads in (1, 2):
         sim = small_bed(200)
         sim.threads = threads
+        sim.loop_pieces = (16, 16)  # so that a bed this small is split between the threads
         sim.run(steps=8000)
         runs.append(sim)
     one, two = runs
     assert one.contact_statistics()[0] > 100
     for name in ("ids", "positions", "velocities", "angular_velocities"):
         assert (getattr(one, name)() == getattr(two, name)()).all(), name
+
+
+def test_loop_pieces_are_checked():
+    sim = small_bed(10)
+    assert sim.loop_pieces == (16384, 4096)
+    with pytest.raises(ValueError, match="loop_pieces pairs = 0 must be an integer >= 1"):
+        sim.loop_pieces = (0, 16)
+    sim.loop_pieces = (64, 32)
+    assert sim.loop_pieces == (64, 32)
 
 
 @pytest.mark.parametrize("seed", [-5, 2**70 + 3])

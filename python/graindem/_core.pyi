@@ -127,6 +127,11 @@ class Simulation:
     @threads.setter
     def threads(self, n: int) -> None: ...
     @property
+    def loop_pieces(self) -> tuple[int, int]:
+        """Smallest pieces (pair-list entries, bodies) of the step's loops given to another thread."""
+    @loop_pieces.setter
+    def loop_pieces(self, pieces: tuple[int, int]) -> None: ...
+    @property
     def time(self) -> float:
         """Simulated time, s."""
     @property

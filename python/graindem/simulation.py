@@ -232,6 +232,20 @@ class Simulation:
         self._core.threads = n
 
     @property
+    def loop_pieces(self) -> tuple[int, int]:
+        """Smallest pieces (pair-list entries, spheres or bodies) of a step's loops that are handed
+        to another thread; smaller loops run on one. A speed setting only: results are the same."""
+        return self._core.loop_pieces
+
+    @loop_pieces.setter
+    def loop_pieces(self, pieces) -> None:
+        pairs, items = pieces
+        for name, v in (("pairs", pairs), ("items", items)):
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"loop_pieces {name} = {v!r} must be an integer >= 1")
+        self._core.loop_pieces = (pairs, items)
+
+    @property
     def time(self) -> float:
         return self._core.time
 

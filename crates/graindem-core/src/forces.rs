@@ -11,7 +11,7 @@ use crate::integrate;
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::neighbor::NeighborList;
-use crate::parallel::{MIN_ITEMS, MIN_PAIRS};
+use crate::parallel::LoopPieces;
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
 
@@ -80,6 +80,7 @@ pub(crate) struct Context<'a> {
     pub table: &'a [Option<MaterialPair>],
     pub nmat: usize,
     pub dt: f64,
+    pub pieces: LoopPieces,
     /// Overlap, as a fraction of the smaller radius, above which the run stops.
     pub max_overlap: f64,
 }
@@ -95,7 +96,7 @@ impl Context<'_> {
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     let too_deep = AtomicBool::new(false);
-    (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().with_min_len(MIN_PAIRS).for_each(|(h, state, out, &i, &j)| {
+    (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().with_min_len(ctx.pieces.pairs).for_each(|(h, state, out, &i, &j)| {
         let mut deep = false;
         *state = pair_contact(ctx, h, out, i as usize, j as usize, &mut deep);
         if deep {
@@ -193,7 +194,7 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
     // Most spheres of a bed are out of every static wall's reach: they are skipped at once
     // unless a wall moves (or there are more walls than the mask holds).
     let test_all = walls.len() > 64 || walls.iter().any(|w| w.enabled && w.motion.is_moving());
-    (contacts, ctx.views, near).into_par_iter().with_min_len(MIN_ITEMS).for_each_init(
+    (contacts, ctx.views, near).into_par_iter().with_min_len(ctx.pieces.items).for_each_init(
         || (Vec::<u32>::new(), Vec::<WallHit>::new(), Vec::<WallContact>::new()),
         |(scratch, hits, old), (contacts, v, &near)| {
             if near == 0 && !test_all {
@@ -309,6 +310,7 @@ pub(crate) fn gather(
     gravity: Vec3,
     dt: f64,
     kick: Option<f64>,
+    items: usize,
     nl: &NeighborList,
     po: &PairOutputs,
     radius: &[f64],
@@ -320,7 +322,7 @@ pub(crate) fn gather(
     absorbed.resize(b.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = b;
     let bodies = (force, torque, absorbed, &*mass, &*pos, &*first, &*count, &*inertia, omega, vel, ang_mom, &*orient);
-    let non_finite = bodies.into_par_iter().with_min_len(MIN_ITEMS).map(
+    let non_finite = bodies.into_par_iter().with_min_len(items).map(
         |(f, t, u, m, x, first, count, inertia, omega, v, l, q)| {
             let mut sum = BodySums { force: scale(gravity, *m), torque: ZERO, rolling: ZERO, energy: 0.0 };
             for s in *first as usize..(*first + *count) as usize {

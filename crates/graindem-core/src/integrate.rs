@@ -5,7 +5,6 @@
 use rayon::prelude::*;
 
 use crate::math::*;
-use crate::parallel::MIN_ITEMS;
 use crate::state::{Bodies, ParticleState};
 
 /// Half kick of one body: v += F/m·h, L += τ·h, and ω from the new L. The second half kick of a
@@ -22,9 +21,9 @@ pub(crate) fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Ve
 /// Half kick then full drift (the first half of a velocity-Verlet step) in one pass over the
 /// bodies: x += v·dt, orientation advanced. The spheres follow in the force computation's
 /// first pass ([`crate::sphere_view::refresh`]), which reads the bodies anyway.
-pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
+pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64, items: usize) {
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, .. } = &mut state.bodies;
-    (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().with_min_len(MIN_ITEMS).for_each(
+    (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().with_min_len(items).for_each(
         |(x, v, q, l, w, i, n, f, t, m)| {
             kick_body(v, l, w, *f, *t, *m, *i, *q, h);
             axpy(x, dt, *v);
@@ -44,7 +43,7 @@ pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64) {
 pub fn update_sphere_positions(state: &mut ParticleState) {
     let (bp, bq) = (&state.bodies.pos, &state.bodies.orient);
     let s = &mut state.spheres;
-    (&mut s.pos, &s.body, &s.offset).into_par_iter().with_min_len(MIN_ITEMS).for_each(|(p, b, o)| {
+    (&mut s.pos, &s.body, &s.offset).into_par_iter().for_each(|(p, b, o)| {
         let b = *b as usize;
         *p = crate::sphere_view::world_position(bp[b], bq[b], *o);
     });

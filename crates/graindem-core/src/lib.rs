@@ -12,7 +12,7 @@ pub mod io;
 pub mod material;
 pub mod math;
 pub mod neighbor;
-mod parallel;
+pub mod parallel;
 pub mod shape;
 pub mod simulation;
 mod sphere_view;

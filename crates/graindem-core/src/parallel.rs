@@ -1,9 +1,23 @@
-//! How finely the step's loops are shared among threads. Handing a piece of a loop to another
-//! thread costs a wake-up, 10–30 µs on the 2-core machines this was measured on, so a loop is
-//! only split into pieces that take well over that: small systems then run their loops on one
-//! thread and pay nothing for the pool.
+//! How finely the step's loops are shared among threads. On the 2-core machines this was
+//! measured on, handing a piece of a loop to the second thread costs more than the piece saves
+//! unless the piece is large: a 2 500-sphere bed ran 0.75–0.84× its one-thread speed with
+//! pieces of 1 024 pairs and bodies, and at its one-thread speed with the defaults below (then
+//! its loops are not split); the 10 000-sphere bed was within run-to-run noise for both. Below
+//! the minimums a loop runs on one thread and pays nothing for the pool.
+use serde::{Deserialize, Serialize};
 
-/// Smallest piece of a loop over sphere pairs (~0.1 µs an entry: ~100 µs a piece).
-pub(crate) const MIN_PAIRS: usize = 1024;
-/// Smallest piece of a loop over spheres or bodies (~0.04 µs an item: ~100 µs a piece).
-pub(crate) const MIN_ITEMS: usize = 1024;
+/// Smallest pieces of the step's parallel loops. Results do not depend on them (each item
+/// writes only its own slot); tests set them small so that small systems are split too.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LoopPieces {
+    /// Over sphere-pair list entries (the default is ~3 500 spheres' worth).
+    pub pairs: usize,
+    /// Over spheres or bodies.
+    pub items: usize,
+}
+
+impl Default for LoopPieces {
+    fn default() -> Self {
+        LoopPieces { pairs: 16384, items: 4096 }
+    }
+}

@@ -16,6 +16,7 @@ use crate::io::vtk::VtkOutput;
 use crate::material::{Interaction, Material};
 use crate::math::*;
 use crate::neighbor::{CellGrid, NeighborList};
+use crate::parallel::LoopPieces;
 use crate::shape::MassProperties;
 use crate::sphere_view::{self, SphereView};
 use crate::state::{BodySpec, ParticleState};
@@ -41,6 +42,9 @@ pub struct Simulation {
     pub skin: f64,
     /// Largest overlap allowed, as a fraction of the smaller radius, before the run stops.
     pub max_overlap_fraction: f64,
+    /// Smallest pieces of the step's loops handed to another thread (a speed setting only).
+    #[serde(skip)]
+    pub pieces: LoopPieces,
     materials: Vec<Material>,
     interactions: Vec<Option<Interaction>>,
     pub particles: ParticleState,
@@ -87,6 +91,7 @@ impl Simulation {
             dt_user: false,
             skin: 0.0,
             max_overlap_fraction: 0.5,
+            pieces: LoopPieces::default(),
             materials: Vec::new(),
             interactions: Vec::new(),
             particles: ParticleState::default(),
@@ -457,7 +462,7 @@ impl Simulation {
 
     fn one_step(&mut self) -> Result<(), SimError> {
         let h = 0.5 * self.dt;
-        integrate::kick_drift(&mut self.particles, h, self.dt);
+        integrate::kick_drift(&mut self.particles, h, self.dt, self.pieces.items);
         self.advance_walls();
         self.time += self.dt;
         self.step += 1;
@@ -520,17 +525,18 @@ impl Simulation {
     /// Forces and torques of the current state; with `kick = Some(h)` each body also gets its
     /// half kick in the same pass. Returns true if a body's state is no longer finite.
     fn compute_forces(&mut self, kick: Option<f64>) -> Result<bool, SimError> {
-        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin);
+        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items);
         if stale || self.rebuild_requested {
             self.rebuild_list();
             // The rebuild may have reordered the spheres.
-            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin);
+            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items);
         }
         let ctx = forces::Context {
             views: &self.views,
             table: &self.pair_table,
             nmat: self.materials.len(),
             dt: self.dt,
+            pieces: self.pieces,
             max_overlap: self.max_overlap_fraction,
         };
         let deep_pair = forces::pair_forces(&ctx, &mut self.nlist, &mut self.pair_out);
@@ -542,6 +548,7 @@ impl Simulation {
             self.gravity,
             self.dt,
             kick,
+            self.pieces.items,
             &self.nlist,
             &self.pair_out,
             &self.particles.spheres.radius,

@@ -4,7 +4,6 @@
 use rayon::prelude::*;
 
 use crate::math::*;
-use crate::parallel::MIN_ITEMS;
 use crate::state::ParticleState;
 
 #[derive(Clone, Copy, Default)]
@@ -39,14 +38,14 @@ pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
 /// Moves the spheres with their bodies (world position from the body's pose), refreshes their
 /// views and says whether any sphere moved more than skin/2 from `ref_pos` (or the sphere count
 /// changed): the neighbour list is then stale. One pass, so one parallel region per step.
-pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64) -> bool {
+pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize) -> bool {
     let b = &state.bodies;
     let s = &mut state.spheres;
     let n = s.pos.len();
     views.resize(n, SphereView::default());
     let count_changed = ref_pos.len() != n;
     let lim2 = 0.25 * skin * skin;
-    (&mut s.pos, &mut *views, &s.body, &s.offset, &s.radius).into_par_iter().with_min_len(MIN_ITEMS).enumerate().map(|(k, (p, v, body, offset, r))| {
+    (&mut s.pos, &mut *views, &s.body, &s.offset, &s.radius).into_par_iter().with_min_len(items).enumerate().map(|(k, (p, v, body, offset, r))| {
         let i = *body as usize;
         let centre = b.pos[i];
         *p = world_position(centre, b.orient[i], *offset);

@@ -124,6 +124,8 @@ fn results_do_not_depend_on_thread_count() {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let mut sim = bed(3);
+            // Pieces this small split a bed of 150 bodies between the threads.
+            sim.pieces = graindem_core::parallel::LoopPieces { pairs: 16, items: 16 };
             sim.run(4000, |_, _| true).unwrap();
             (sim.particles.bodies.pos.clone(), sim.particles.bodies.omega.clone())
         })

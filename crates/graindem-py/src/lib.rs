@@ -262,6 +262,20 @@ impl PySimulation {
     }
 
     #[getter]
+    fn loop_pieces(&self) -> (usize, usize) {
+        (self.sim.pieces.pairs, self.sim.pieces.items)
+    }
+    #[setter]
+    fn set_loop_pieces(&mut self, pieces: (usize, usize)) -> PyResult<()> {
+        let (pairs, items) = pieces;
+        if pairs == 0 || items == 0 {
+            return Err(PyValueError::new_err(format!("loop_pieces = ({pairs}, {items}): both must be >= 1")));
+        }
+        self.sim.pieces = graindem_core::parallel::LoopPieces { pairs, items };
+        Ok(())
+    }
+
+    #[getter]
     fn time(&self) -> f64 {
         self.sim.time
     }
