@@ -62,13 +62,13 @@ def test_angle_rises_with_sliding_and_rolling_friction(runs):
     # flat); rolling friction is what steepens the free cone in the lower box. Measured, means
     # over seeds: upper 0 deg (mu = 0.1, seeds 1-3) -> 7.8 deg (mu = 0.5, seeds 1-10; every
     # seed 4.9-10.3); lower 22.8 -> 27.2 deg with rolling friction (seeds 1-10, seed SD 2.2 and
-    # 5.1 deg, so the difference of the means is 4.4 +- 1.8 deg): the second bound asks only
-    # for its sign. Three seeds were not enough for it: an engine change that only moved the
-    # last bits of the forces turned the three-seed means from 19.0 -> 24.2 into 24.7 -> 23.9.
+    # 5.1 deg, so the difference of the means is 4.4 +- 1.8 deg). The bounds ask for about half
+    # of each effect. Three seeds were not enough for the second: an engine change that only
+    # moved the last bits of the forces turned their means from 19.0 -> 24.2 into 24.7 -> 23.9.
     upper = {k: mean_pile_angle(runs[k], "upper") for k in ("low_sliding", "sliding")}
     lower = {k: mean_pile_angle(runs[k], "lower") for k in ("sliding", "sliding_rolling")}
     assert upper["low_sliding"] + 3.0 < upper["sliding"], upper
-    assert lower["sliding"] < lower["sliding_rolling"], lower
+    assert lower["sliding"] + 2.5 < lower["sliding_rolling"], lower
 
 
 def test_run_folder(tmp_path):

@@ -415,7 +415,7 @@ impl Simulation {
     pub fn run(&mut self, steps: u64, on_step: impl FnMut(&Simulation, u64) -> bool + Send) -> Result<(), SimError> {
         // The loop runs on a thread of the pool, so each step's parallel loops start inside it.
         // Called from outside, every loop would otherwise hand its work to the pool and sleep
-        // until it is done: a wake-up and a sleep per loop, six loops a step, which took more
+        // until it is done: a wake-up and a sleep for every loop of every step, which took more
         // than half the wall time of a 750-sphere run (measured).
         rayon::scope(|_| self.run_steps(steps, on_step))
     }
