@@ -25,15 +25,19 @@ pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64, items: usize) {
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, .. } = &mut state.bodies;
     (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().with_min_len(items).for_each(
         |(x, v, q, l, w, i, n, f, t, m)| {
-            kick_body(v, l, w, *f, *t, *m, *i, *q, h);
-            axpy(x, dt, *v);
             let isotropic = *n == 1 || (i[0] == i[1] && i[1] == i[2]);
             if isotropic {
+                kick_body(v, l, w, *f, *t, *m, *i, *q, h);
                 *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
             } else {
-                *q = free_rotation(*q, *i, *l, dt);
-                *w = Bodies::omega_from_momentum(*q, *i, *l);
+                // The free rotation reads L only: ω is needed after it, from its body frame.
+                axpy(v, h / *m, *f);
+                axpy(l, h, *t);
+                let (qn, l_body) = free_rotation(*q, *i, *l, dt);
+                *q = qn;
+                *w = rotate(qn, [l_body[0] / i[0], l_body[1] / i[1], l_body[2] / i[2]]);
             }
+            axpy(x, dt, *v);
         },
     );
 }
@@ -49,17 +53,65 @@ pub fn update_sphere_positions(state: &mut ParticleState) {
     });
 }
 
-/// Free rotation of a body with principal moments `i` and world angular momentum `l` over dt.
-fn free_rotation(q: Quat, i: Vec3, l: Vec3, dt: f64) -> Quat {
+/// Free rotation of a body with principal moments `i` and world angular momentum `l` over dt:
+/// the new orientation and L in the new body frame.
+fn free_rotation(q: Quat, i: Vec3, l: Vec3, dt: f64) -> (Quat, Vec3) {
     let mut q = q;
     let mut pi = rotate_inv(q, l);
     for (axis, frac) in [(0usize, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
-        let angle = frac * dt * pi[axis] / i[axis];
-        let mut e = ZERO;
-        e[axis] = 1.0;
-        let r = quat_axis_angle(e, angle);
-        q = quat_mul(q, r);
-        pi = rotate_inv(r, pi);
+        let (s, c) = half_angle_sin_cos(frac * dt * pi[axis] / i[axis]);
+        q = mul_axis_rotation(q, axis, s, c);
+        pi = unrotate_about_axis(pi, axis, s, c);
     }
-    quat_normalize(q)
+    (quat_normalize(q), pi)
+}
+
+/// q r for r the rotation about body axis `k` with half-angle sine `s` and cosine `c`: the
+/// quaternion product with the zero components of r left out.
+#[inline]
+fn mul_axis_rotation(q: Quat, k: usize, s: f64, c: f64) -> Quat {
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    let mut out = [0.0; 4];
+    out[0] = q[0] * c - q[k + 1] * s;
+    out[k + 1] = q[k + 1] * c + q[0] * s;
+    out[i + 1] = q[i + 1] * c + q[j + 1] * s;
+    out[j + 1] = q[j + 1] * c - q[i + 1] * s;
+    out
+}
+
+/// r* v r for the same r: v turned by minus the rotation's angle about axis `k`.
+#[inline]
+fn unrotate_about_axis(v: Vec3, k: usize, s: f64, c: f64) -> Vec3 {
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    // cos and sin of the full angle from the half angle's
+    let (cf, sf) = (c * c - s * s, 2.0 * s * c);
+    let mut out = v;
+    out[i] = v[i] * cf + v[j] * sf;
+    out[j] = v[j] * cf - v[i] * sf;
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_rotation_shortcuts_match_the_quaternion_products() {
+        let q = quat_normalize([0.3, -0.5, 0.7, 0.2]);
+        let v = [0.1, 2.0, -0.7];
+        for k in 0..3 {
+            let mut e = ZERO;
+            e[k] = 1.0;
+            let r = quat_axis_angle(e, 0.37);
+            let (s, c) = half_angle_sin_cos(0.37);
+            let (fast_q, full_q) = (mul_axis_rotation(q, k, s, c), quat_mul(q, r));
+            let (fast_v, full_v) = (unrotate_about_axis(v, k, s, c), rotate_inv(r, v));
+            for m in 0..4 {
+                assert!((fast_q[m] - full_q[m]).abs() < 1e-15, "axis {k}: {fast_q:?} vs {full_q:?}");
+            }
+            for m in 0..3 {
+                assert!((fast_v[m] - full_v[m]).abs() < 1e-15, "axis {k}: {fast_v:?} vs {full_v:?}");
+            }
+        }
+    }
 }

@@ -76,10 +76,22 @@ pub fn quat_normalize(q: Quat) -> Quat {
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 }
+/// (sin, cos) of half of `angle` (rad). Rotations within a step are tiny: below 0.01 rad the
+/// series, exact to ~2e-17, spare libm's sincos (a clump's free rotation takes five a step).
+#[inline]
+pub fn half_angle_sin_cos(angle: f64) -> (f64, f64) {
+    let x = 0.5 * angle;
+    if angle.abs() < 1e-2 {
+        let x2 = x * x;
+        (x * (1.0 - x2 / 6.0 + x2 * x2 / 120.0), 1.0 - x2 / 2.0 + x2 * x2 / 24.0)
+    } else {
+        x.sin_cos()
+    }
+}
 /// Rotation by `angle` (rad) about the unit vector `axis`.
 #[inline]
 pub fn quat_axis_angle(axis: Vec3, angle: f64) -> Quat {
-    let (s, c) = (0.5 * angle).sin_cos();
+    let (s, c) = half_angle_sin_cos(angle);
     [c, axis[0] * s, axis[1] * s, axis[2] * s]
 }
 /// Rotation by the rotation vector `w` (axis times angle).
@@ -213,12 +225,18 @@ mod tests {
 
     #[test]
     fn small_rotation_series_matches_sincos() {
-        for &a in &[1e-9, 1e-5, 3e-3, 9.9e-3, 2e-2, 1.0] {
+        // Both series stop at the fifth power of the half angle: the next term is below
+        // (0.005)^6/720 = 2e-17 at the switch, so 1e-16 (half an ulp of 1) bounds the error.
+        for &a in &[1e-9f64, 1e-5, 3e-3, 9.9e-3, -9.9e-3, 2e-2, 1.0] {
             let axis = normalized([0.3, -0.4, 0.87]);
-            let q = quat_from_rotvec(scale(axis, a));
-            let e = quat_axis_angle(axis, a);
-            for k in 0..4 {
-                assert!((q[k] - e[k]).abs() < 1e-15, "a = {a}");
+            let (s, c) = (0.5 * a).sin_cos();
+            let exact = [c, axis[0] * s, axis[1] * s, axis[2] * s];
+            let (hs, hc) = half_angle_sin_cos(a);
+            assert!((hs - s).abs() < 1e-16 && (hc - c).abs() < 1e-16, "a = {a}");
+            for q in [quat_from_rotvec(scale(axis, a)), quat_axis_angle(axis, a)] {
+                for k in 0..4 {
+                    assert!((q[k] - exact[k]).abs() < 1e-16, "a = {a}");
+                }
             }
         }
     }

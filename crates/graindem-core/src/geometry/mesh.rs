@@ -270,11 +270,13 @@ impl TriangleGrid {
         let mut a = [0usize; 3];
         let mut b = [0usize; 3];
         for k in 0..3 {
-            let lo = ((c[k] - r - self.lo[k]) / self.cell).floor();
-            let hi = ((c[k] + r - self.lo[k]) / self.cell).floor();
-            if hi < 0.0 || lo > (self.dims[k] - 1) as f64 {
+            let lo = (c[k] - r - self.lo[k]) / self.cell;
+            let hi = (c[k] + r - self.lo[k]) / self.cell;
+            if hi < 0.0 || lo >= self.dims[k] as f64 {
                 return;
             }
+            // Truncation is floor here (both are clamped at 0 first), without the software
+            // floor that baseline x86-64 links.
             a[k] = lo.max(0.0) as usize;
             b[k] = (hi as usize).min(self.dims[k] - 1);
         }
@@ -286,8 +288,11 @@ impl TriangleGrid {
                 }
             }
         }
-        out.sort_unstable();
-        out.dedup();
+        // A triangle is listed once per cell: only several cells can repeat it.
+        if a != b {
+            out.sort_unstable();
+            out.dedup();
+        }
     }
 }
 

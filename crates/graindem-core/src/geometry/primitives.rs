@@ -33,18 +33,20 @@ pub struct BoxInside {
 }
 
 impl BoxInside {
+    /// Each closed face is a plane facing inwards (see [`Plane::hits`]).
     pub fn hits(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
         for axis in 0..3 {
             for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
                 let face = 2 * axis + side;
-                if self.open[face] {
+                // distance of the centre inside the face
+                let d = if side == 0 { c[axis] - self.lo[axis] } else { self.hi[axis] - c[axis] };
+                if self.open[face] || !(d < r && d > -r) {
                     continue;
                 }
-                let mut normal = ZERO;
+                let (mut normal, mut point) = (ZERO, c);
                 normal[axis] = sign;
-                let mut point = ZERO;
                 point[axis] = if side == 0 { self.lo[axis] } else { self.hi[axis] };
-                Plane { point, normal }.hits(c, r, face as u32, out);
+                out.push(WallHit { point, normal, overlap: r - d, feature: face as u32 });
             }
         }
     }
