@@ -525,11 +525,11 @@ impl Simulation {
     /// Forces and torques of the current state; with `kick = Some(h)` each body also gets its
     /// half kick in the same pass. Returns true if a body's state is no longer finite.
     fn compute_forces(&mut self, kick: Option<f64>) -> Result<bool, SimError> {
-        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items);
+        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items, false);
         if stale || self.rebuild_requested {
             self.rebuild_list();
-            // The rebuild may have reordered the spheres.
-            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items);
+            // The rebuild may have reordered the spheres, or bodies changed before it.
+            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items, true);
         }
         let ctx = forces::Context {
             views: &self.views,

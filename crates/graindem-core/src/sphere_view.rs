@@ -38,10 +38,16 @@ pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
 /// Moves the spheres with their bodies (world position from the body's pose), refreshes their
 /// views and says whether any sphere moved more than skin/2 from `ref_pos` (or the sphere count
 /// changed): the neighbour list is then stale. One pass, so one parallel region per step.
-pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize) -> bool {
+///
+/// With `all = false` only what moves is refreshed (positions, velocities, spins); radius,
+/// mass, inertia and material change only with the bodies themselves (added, broken, reordered),
+/// which always requests a list rebuild, and the refresh after a rebuild passes `all = true`.
+/// Views not yet sized to the spheres (a restored checkpoint) are refreshed in full anyway.
+pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool) -> bool {
     let b = &state.bodies;
     let s = &mut state.spheres;
     let n = s.pos.len();
+    let all = all || views.len() != n;
     views.resize(n, SphereView::default());
     let count_changed = ref_pos.len() != n;
     let lim2 = 0.25 * skin * skin;
@@ -49,17 +55,21 @@ pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, re
         let i = *body as usize;
         let centre = b.pos[i];
         *p = world_position(centre, b.orient[i], *offset);
-        *v = SphereView {
-            pos: *p,
-            radius: *r,
-            centre,
-            inv_mass: 1.0 / b.mass[i],
-            vel: b.vel[i],
-            inv_inertia: 1.0 / crate::forces::min3(b.inertia[i]),
-            omega: b.omega[i],
-            material: b.material[i],
-            single: b.count[i] == 1,
-        };
+        if all {
+            *v = SphereView {
+                pos: *p,
+                radius: *r,
+                centre,
+                inv_mass: 1.0 / b.mass[i],
+                vel: b.vel[i],
+                inv_inertia: 1.0 / crate::forces::min3(b.inertia[i]),
+                omega: b.omega[i],
+                material: b.material[i],
+                single: b.count[i] == 1,
+            };
+        } else {
+            (v.pos, v.centre, v.vel, v.omega) = (*p, centre, b.vel[i], b.omega[i]);
+        }
         !count_changed && norm2(sub(*p, ref_pos[k])) > lim2
     })
     .reduce(|| count_changed, |a, c| a || c)
