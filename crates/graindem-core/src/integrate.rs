@@ -58,17 +58,26 @@ pub fn update_sphere_positions(state: &mut ParticleState) {
 fn free_rotation(q: Quat, i: Vec3, l: Vec3, dt: f64) -> (Quat, Vec3) {
     let mut q = q;
     let mut pi = rotate_inv(q, l);
-    for (axis, frac) in [(0usize, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
-        let (s, c) = half_angle_sin_cos(frac * dt * pi[axis] / i[axis]);
-        q = mul_axis_rotation(q, axis, s, c);
-        pi = unrotate_about_axis(pi, axis, s, c);
-    }
+    // Written out so each axis is a constant and the component indices fold away.
+    axis_step::<0>(&mut q, &mut pi, 0.5 * dt / i[0]);
+    axis_step::<1>(&mut q, &mut pi, 0.5 * dt / i[1]);
+    axis_step::<2>(&mut q, &mut pi, dt / i[2]);
+    axis_step::<1>(&mut q, &mut pi, 0.5 * dt / i[1]);
+    axis_step::<0>(&mut q, &mut pi, 0.5 * dt / i[0]);
     (quat_normalize(q), pi)
+}
+
+/// One rotation of the splitting: about body axis K by `time_over_inertia` · πK.
+#[inline(always)]
+fn axis_step<const K: usize>(q: &mut Quat, pi: &mut Vec3, time_over_inertia: f64) {
+    let (s, c) = half_angle_sin_cos(time_over_inertia * pi[K]);
+    *q = mul_axis_rotation(*q, K, s, c);
+    *pi = unrotate_about_axis(*pi, K, s, c);
 }
 
 /// q r for r the rotation about body axis `k` with half-angle sine `s` and cosine `c`: the
 /// quaternion product with the zero components of r left out.
-#[inline]
+#[inline(always)]
 fn mul_axis_rotation(q: Quat, k: usize, s: f64, c: f64) -> Quat {
     let (i, j) = ((k + 1) % 3, (k + 2) % 3);
     let mut out = [0.0; 4];
@@ -80,7 +89,7 @@ fn mul_axis_rotation(q: Quat, k: usize, s: f64, c: f64) -> Quat {
 }
 
 /// r* v r for the same r: v turned by minus the rotation's angle about axis `k`.
-#[inline]
+#[inline(always)]
 fn unrotate_about_axis(v: Vec3, k: usize, s: f64, c: f64) -> Vec3 {
     let (i, j) = ((k + 1) % 3, (k + 2) % 3);
     // cos and sin of the full angle from the half angle's
