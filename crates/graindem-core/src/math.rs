@@ -73,8 +73,8 @@ pub fn quat_conj(q: Quat) -> Quat {
 }
 #[inline]
 pub fn quat_normalize(q: Quat) -> Quat {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
+    let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    [q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv]
 }
 /// (sin, cos) of half of `angle` (rad). Rotations within a step are tiny: below 0.01 rad the
 /// series, exact to ~2e-17, spare libm's sincos (a clump's free rotation takes five a step).
@@ -82,8 +82,9 @@ pub fn quat_normalize(q: Quat) -> Quat {
 pub fn half_angle_sin_cos(angle: f64) -> (f64, f64) {
     let x = 0.5 * angle;
     if angle.abs() < 1e-2 {
+        // Products with the reciprocals, not divisions: the splitting chains five of these.
         let x2 = x * x;
-        (x * (1.0 - x2 / 6.0 + x2 * x2 / 120.0), 1.0 - x2 / 2.0 + x2 * x2 / 24.0)
+        (x * (1.0 - x2 * (1.0 / 6.0) + x2 * x2 * (1.0 / 120.0)), 1.0 - x2 * 0.5 + x2 * x2 * (1.0 / 24.0))
     } else {
         x.sin_cos()
     }
@@ -101,8 +102,8 @@ pub fn quat_from_rotvec(w: Vec3) -> Quat {
     if a2 < 1e-4 {
         // Per-step rotations are tiny: the series of cos(a/2) and sin(a/2)/a, exact to ~1e-17
         // here, spare a square root and a sincos per body and step.
-        let c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0;
-        let s = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0;
+        let c = 1.0 - a2 * 0.125 + a2 * a2 * (1.0 / 384.0);
+        let s = 0.5 - a2 * (1.0 / 48.0) + a2 * a2 * (1.0 / 3840.0);
         [c, w[0] * s, w[1] * s, w[2] * s]
     } else {
         let a = a2.sqrt();
