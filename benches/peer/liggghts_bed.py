@@ -243,27 +243,29 @@ def run_graindem_child(scene: str, n: int, settle: int, steps: int, threads: int
     spheres = n if scene == "spheres" else n * GRAIN[3]
     weight = sim.masses().sum() * 9.81
     print(json.dumps({"seconds": secs, "spheres": spheres, "contacts_per_sphere": 2 * pairs / spheres,
-                      "positions": sim.positions().tolist(), "orientations": sim.orientations().tolist(),
+                      "bed_height": bed_height(scene, sim.positions(), sim.orientations()),
                       "bottom_load_over_weight": floor.force[2] / -weight, "rss_before_particles_mb": before}))
 
 
-def bed_height(scene: str, positions, orientations) -> float:
-    """Highest sphere centre + R, as LIGGGHTS' max z is reported. Computed here, not in the
-    child: the experiments module would add its imports to the child's memory."""
+def bed_height(scene: str, positions: np.ndarray, orientations: np.ndarray) -> float:
+    """Highest sphere centre + R, as LIGGGHTS' max z is reported. On the arrays, in the child:
+    sending the positions to the parent as JSON lists grew the child by ~8 MB at 10 000
+    spheres, which its peak RSS would have charged to the engine."""
     if scene == "spheres":
-        return float(np.max(np.asarray(positions)[:, 2])) + R
-    from graindem.experiments.grains import rotation_matrix
-
+        return float(positions[:, 2].max()) + R
+    # z of each sphere of a grain: the body's z plus the third row of its rotation matrix
+    # (q = w, x, y, z) applied to the sphere's offset
+    w, x, y, z = orientations.T
+    third_row = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
     offsets = grain_clump().spheres[:, :3]
-    return max(float((c + offsets @ rotation_matrix(q).T)[:, 2].max()) for c, q in zip(positions, orientations)) + R
+    return float((positions[:, 2:3] + third_row @ offsets.T).max()) + R
 
 
 def run_graindem(scene: str, n: int, settle: int, steps: int, threads: int) -> dict:
     out, rss = run_child([sys.executable, __file__, "--child", scene, str(n), str(settle), str(steps), str(threads)])
     if out.returncode != 0:
         raise RuntimeError(f"graindem run failed: {out.stderr[-2000:]}")
-    r = json.loads(out.stdout.strip().splitlines()[-1])
-    return {**r, "bed_height": bed_height(scene, r.pop("positions"), r.pop("orientations")), "rss_mb": rss}
+    return {**json.loads(out.stdout.strip().splitlines()[-1]), "rss_mb": rss}
 
 
 def table(scene: str, n: int, settle: int, steps: int, exe: str) -> None:

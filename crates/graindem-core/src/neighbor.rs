@@ -20,7 +20,23 @@ pub struct NeighborList {
     /// Sphere positions when the list was built.
     pub ref_pos: Vec<Vec3>,
     pub builds: u64,
+    /// The previous build's arrays, kept for their capacity: a rebuild reads the old list
+    /// (for its history) while writing the new one, and a fresh allocation of each array at
+    /// every build left ~12 MB of freed blocks in a 10 000-sphere process (measured).
+    #[serde(skip)]
+    spare: Spare,
 }
+
+#[derive(Clone, Default)]
+struct Spare {
+    owner: Vec<u32>,
+    partner: Vec<u32>,
+    history: Vec<ContactHistory>,
+}
+
+/// Spheres whose rows one task of the rebuild finds: a few hundred rows in one buffer
+/// rather than an allocation per row.
+const ROWS_PER_TASK: usize = 256;
 
 impl NeighborList {
     pub fn len(&self) -> usize {
@@ -35,41 +51,60 @@ impl NeighborList {
     pub fn rebuild(&mut self, pos: &[Vec3], radius: &[f64], body: &[u32], skin: f64, sphere_map: Option<&[u32]>) {
         let n = pos.len();
         let grid = CellGrid::new(pos, radius, skin);
-        let rows: Vec<Vec<u32>> = (0..n)
+        // Each task: the partners of its spheres (j > i, other bodies, within reach), sorted per
+        // row, and the row lengths.
+        let tasks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(ROWS_PER_TASK))
             .into_par_iter()
-            .map(|i| {
-                let mut row = Vec::new();
-                let (pi, ri) = (pos[i], radius[i]);
-                grid.for_each_near(pi, |j| {
-                    let j = j as usize;
-                    if j > i && body[j] != body[i] {
-                        let cut = ri + radius[j] + skin;
-                        if norm2(sub(pos[j], pi)) < cut * cut {
-                            row.push(j as u32);
+            .map(|t| {
+                let (mut partners, mut lengths) = (Vec::new(), Vec::with_capacity(ROWS_PER_TASK));
+                for i in t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(n) {
+                    let row_start = partners.len();
+                    let (pi, ri) = (pos[i], radius[i]);
+                    grid.for_each_near(pi, |j| {
+                        let j = j as usize;
+                        if j > i && body[j] != body[i] {
+                            let cut = ri + radius[j] + skin;
+                            if norm2(sub(pos[j], pi)) < cut * cut {
+                                partners.push(j as u32);
+                            }
                         }
-                    }
-                });
-                row.sort_unstable();
-                row
+                    });
+                    partners[row_start..].sort_unstable();
+                    lengths.push((partners.len() - row_start) as u32);
+                }
+                (partners, lengths)
             })
             .collect();
-        let mut start = Vec::with_capacity(n + 1);
+        // The old list moves to the spare arrays (read below for its history); the new one is
+        // written into the previous spares.
+        let old_owner = std::mem::replace(&mut self.owner, std::mem::take(&mut self.spare.owner));
+        let old_partner = std::mem::replace(&mut self.partner, std::mem::take(&mut self.spare.partner));
+        let old_history = std::mem::replace(&mut self.history, std::mem::take(&mut self.spare.history));
+        let (start, owner, partner) = (&mut self.start, &mut self.owner, &mut self.partner);
+        start.clear();
+        owner.clear();
+        partner.clear();
         start.push(0u32);
-        let mut partner = Vec::new();
-        let mut owner = Vec::new();
-        for (i, r) in rows.iter().enumerate() {
-            partner.extend_from_slice(r);
-            owner.extend(std::iter::repeat(i as u32).take(r.len()));
-            start.push(partner.len() as u32);
+        let mut i = 0u32;
+        for (partners, lengths) in &tasks {
+            partner.extend_from_slice(partners);
+            for &len in lengths {
+                owner.extend(std::iter::repeat(i).take(len as usize));
+                start.push(start[i as usize] + len);
+                i += 1;
+            }
         }
-        let mut history = vec![ContactHistory::default(); partner.len()];
+        drop(tasks);
+        let history = &mut self.history;
+        history.clear();
+        history.resize(partner.len(), ContactHistory::default());
         // Carry the history of pairs that were in the old list.
-        for k in 0..self.partner.len() {
-            let h = self.history[k];
+        for k in 0..old_partner.len() {
+            let h = old_history[k];
             if h == ContactHistory::default() {
                 continue;
             }
-            let (mut a, mut b) = (self.owner[k], self.partner[k]);
+            let (mut a, mut b) = (old_owner[k], old_partner[k]);
             if let Some(map) = sphere_map {
                 a = map[a as usize];
                 b = map[b as usize];
@@ -86,27 +121,27 @@ impl NeighborList {
                 history[start[a] as usize + pos_in_row] = h;
             }
         }
+        self.spare = Spare { owner: old_owner, partner: old_partner, history: old_history };
         // Reverse index for the gather.
-        let mut count = vec![0u32; n + 1];
-        for &j in &partner {
+        let count = &mut self.rstart;
+        count.clear();
+        count.resize(n + 1, 0);
+        for &j in partner.iter() {
             count[j as usize + 1] += 1;
         }
         for i in 0..n {
             count[i + 1] += count[i];
         }
-        let mut fill = count.clone();
-        let mut rslot = vec![0u32; partner.len()];
+        let mut fill = count[..n].to_vec();
+        let rslot = &mut self.rslot;
+        rslot.clear();
+        rslot.resize(partner.len(), 0);
         for (k, &j) in partner.iter().enumerate() {
             rslot[fill[j as usize] as usize] = k as u32;
             fill[j as usize] += 1;
         }
-        self.start = start;
-        self.owner = owner;
-        self.partner = partner;
-        self.history = history;
-        self.rstart = count;
-        self.rslot = rslot;
-        self.ref_pos = pos.to_vec();
+        self.ref_pos.clear();
+        self.ref_pos.extend_from_slice(pos);
         self.builds += 1;
     }
 }

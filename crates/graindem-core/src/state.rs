@@ -121,30 +121,21 @@ impl ParticleState {
 
     /// Keep the bodies listed in `order` (indices into the current arrays), in that order.
     /// Returns the map old sphere index → new sphere index (u32::MAX for a dropped body's).
+    /// Each array is allocated once at its final size (grown push by push, the reallocations
+    /// of a periodic reorder left freed blocks behind that the process kept).
     pub fn reorder(&mut self, order: &[usize]) -> Vec<u32> {
-        let ob = std::mem::take(&mut self.bodies);
-        let os = std::mem::take(&mut self.spheres);
+        let (ob, os) = (&self.bodies, &self.spheres);
         let mut sphere_map = vec![u32::MAX; os.body.len()];
-        let mut nb = Bodies::default();
-        let mut ns = Spheres::default();
+        let n_spheres = order.iter().map(|&i| ob.count[i] as usize).sum();
+        let mut ns = Spheres {
+            body: Vec::with_capacity(n_spheres),
+            offset: Vec::with_capacity(n_spheres),
+            radius: Vec::with_capacity(n_spheres),
+            pos: Vec::with_capacity(n_spheres),
+        };
+        let mut first = Vec::with_capacity(order.len());
         for (new_b, &i) in order.iter().enumerate() {
-            nb.id.push(ob.id[i]);
-            nb.pos.push(ob.pos[i]);
-            nb.vel.push(ob.vel[i]);
-            nb.orient.push(ob.orient[i]);
-            nb.ang_mom.push(ob.ang_mom[i]);
-            nb.omega.push(ob.omega[i]);
-            nb.mass.push(ob.mass[i]);
-            nb.inertia.push(ob.inertia[i]);
-            nb.material.push(ob.material[i]);
-            nb.force.push(ob.force[i]);
-            nb.torque.push(ob.torque[i]);
-            nb.first.push(ns.body.len() as u32);
-            nb.count.push(ob.count[i]);
-            nb.diameter.push(ob.diameter[i]);
-            nb.fracture_energy.push(ob.fracture_energy[i]);
-            nb.damage.push(ob.damage[i]);
-            nb.event_peak.push(ob.event_peak[i]);
+            first.push(ns.body.len() as u32);
             let f = ob.first[i] as usize;
             for s in f..f + ob.count[i] as usize {
                 sphere_map[s] = ns.body.len() as u32;
@@ -154,8 +145,32 @@ impl ParticleState {
                 ns.pos.push(os.pos[s]);
             }
         }
+        let nb = Bodies {
+            id: permuted(&ob.id, order),
+            pos: permuted(&ob.pos, order),
+            vel: permuted(&ob.vel, order),
+            orient: permuted(&ob.orient, order),
+            ang_mom: permuted(&ob.ang_mom, order),
+            omega: permuted(&ob.omega, order),
+            mass: permuted(&ob.mass, order),
+            inertia: permuted(&ob.inertia, order),
+            material: permuted(&ob.material, order),
+            force: permuted(&ob.force, order),
+            torque: permuted(&ob.torque, order),
+            first,
+            count: permuted(&ob.count, order),
+            diameter: permuted(&ob.diameter, order),
+            fracture_energy: permuted(&ob.fracture_energy, order),
+            damage: permuted(&ob.damage, order),
+            event_peak: permuted(&ob.event_peak, order),
+        };
         self.bodies = nb;
         self.spheres = ns;
         sphere_map
     }
+}
+
+/// `v[order[0]], v[order[1]], ...` in one allocation.
+fn permuted<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
+    order.iter().map(|&i| v[i]).collect()
 }
