@@ -107,3 +107,14 @@ def test_json_and_png_files(report):
         assert [p.rsplit("/", 1)[-1] for p in paths] == files
         for p in paths:
             assert (out / "figures" / p.rsplit("/", 1)[-1]).read_bytes()[:8] == PNG_MAGIC
+
+
+@pytest.mark.parametrize("p, says", [(0.0035, "The model is significant (p = 0.0035, below 0.05)."),
+                                     (0.38, "The model is not significant (p = 0.38, not below 0.05)")])
+def test_surface_says_whether_the_model_is_significant(p, says):
+    from graindem.report import _surface_body
+
+    anova = [{"source": "Model", "SS": 213.3, "df": 9.0, "MS": 23.7, "F": 1.29, "p": p},
+             {"source": "Residual", "SS": 128.8, "df": 7.0, "MS": 18.4, "F": None, "p": None}]
+    html = _surface_body({"equation": "angle_deg = 28.5", "r2": 0.62, "adj_r2": 0.14, "pred_r2": 0.13, "anova": anova})
+    assert says in html

@@ -142,8 +142,18 @@ def _surface_body(rsm):
     anova = pd.DataFrame(rsm["anova"])
     return (f"<p><code>{esc(rsm['equation'])}</code></p>"
             + _p(f"R² = {fmt(rsm['r2'], 4)}, adjusted R² = {fmt(rsm['adj_r2'], 4)}, predicted R² = "
-                 f"{fmt(rsm['pred_r2'], 4)}. ANOVA with partial sums of squares in coded units:")
+                 f"{fmt(rsm['pred_r2'], 4)}. {_significance(anova)} ANOVA with partial sums of squares in coded units:")
             + table(anova, ["source", "SS", "df", "MS", "F", "p"], 4))
+
+
+def _significance(anova, alpha=0.05) -> str:
+    """Whether the model explains the angles better than their scatter (its F test)."""
+    p = float(anova.loc[anova.source == "Model", "p"].iloc[0])
+    if p < alpha:
+        return f"The model is significant (p = {fmt(p, 3)}, below {alpha})."
+    return (f"The model is not significant (p = {fmt(p, 3)}, not below {alpha}): the surface does not explain the angles "
+            f"better than their scatter, so the solution below does not calibrate the contact; more replicates or "
+            f"larger piles are needed.")
 
 
 def _solution(sol):
