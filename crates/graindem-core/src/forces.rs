@@ -276,7 +276,8 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
 }
 
 /// Walls each sphere can reach before the next list rebuild: static walls within r + skin/2 of
-/// the positions the list was built at.
+/// the positions the list was built at (a removed wall is out of reach: enabling or changing a
+/// wall requests a rebuild, which recomputes the masks).
 pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) -> Vec<WallMask> {
     (0..pos.len())
         .into_par_iter()
@@ -285,7 +286,7 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
             |(scratch, hits), s| {
                 let reach = radius[s] + 0.5 * skin;
                 let mut mask = 0u64;
-                for (wi, w) in walls.iter().enumerate().take(64) {
+                for (wi, w) in walls.iter().enumerate().take(64).filter(|(_, w)| w.enabled) {
                     hits.clear();
                     w.hits(pos[s], reach, scratch, hits);
                     if !hits.is_empty() {
