@@ -4,11 +4,11 @@ import pytest
 from graindem.experiments import run_experiment
 
 
-def spheres(friction, rolling, seed=1):
+def spheres(friction, rolling, seed=1, opening="15 mm"):
     contact = {"restitution": 0.4, "friction": friction, "rolling_friction": rolling}
     return {
         "repose": {"mass": "9 g", "upper_length": "60 mm", "lower_length": "60 mm", "depth": "12 mm",
-                   "upper_height": "40 mm", "lower_height": "30 mm", "opening": "15 mm",
+                   "upper_height": "40 mm", "lower_height": "30 mm", "opening": opening,
                    "max_settle_time": "0.8 s", "max_flow_time": "1.5 s", "rest_speed": "5 mm/s"},
         "grains": {"shape": "sphere", "diameter": "4 mm"},
         "wheat": {"density": "1350 kg/m^3", "shear_modulus": "1e6 Pa", "poisson": 0.3},
@@ -24,9 +24,15 @@ def check_mass(r, mass=9e-3):
 
 
 SEEDS = (1, 2, 3)
-# Rolling friction's effect on the lower cone is about the size of the seed scatter of a pile
-# this small, so those two cases get ten seeds (each run takes a few seconds).
-ROLLING_SEEDS = tuple(range(1, 11))
+# The effects compared below are a few times the seed scatter of piles this small, so those
+# cases get ten seeds (each run takes one to four seconds).
+MORE_SEEDS = tuple(range(1, 11))
+# Rolling friction is compared on the lower cone with a slot 7.5 sphere diameters wide: through
+# the 15 mm slot (3.75 diameters) rolling-resistant spheres arch and jam, so 1-3 g of the 9 g
+# reached the lower box and its "cone" was a few dozen spheres, whose angle swung by 10-40 deg
+# from seed to seed and whose ten-seed means moved by 6 deg when an engine change moved only
+# the last bits of the forces.
+WIDE = "30 mm"
 
 
 @pytest.fixture(scope="module")
@@ -34,10 +40,10 @@ def runs():
     """One frictionless run and several seeds of each frictional case: a pile of ~140 spheres
     scatters by 2-5 deg from seed to seed, more than some of the effects compared below."""
     out = {"frictionless": [run_experiment("repose", spheres(0.0, 0.0))]}
-    cases = {"low_sliding": ((0.1, 0.0), SEEDS), "sliding": ((0.5, 0.0), ROLLING_SEEDS),
-             "sliding_rolling": ((0.5, 0.3), ROLLING_SEEDS)}
-    for name, (mu, seeds) in cases.items():
-        out[name] = [run_experiment("repose", spheres(*mu), seed=s) for s in seeds]
+    cases = {"low_sliding": ((0.1, 0.0), SEEDS, "15 mm"), "sliding": ((0.5, 0.0), MORE_SEEDS, "15 mm"),
+             "sliding_wide": ((0.5, 0.0), MORE_SEEDS, WIDE), "sliding_rolling_wide": ((0.5, 0.3), MORE_SEEDS, WIDE)}
+    for name, (mu, seeds, opening) in cases.items():
+        out[name] = [run_experiment("repose", spheres(*mu, opening=opening), seed=s) for s in seeds]
     return out
 
 
@@ -60,15 +66,14 @@ def test_frictionless_spheres_make_a_flat_pile(runs):
 def test_angle_rises_with_sliding_and_rolling_friction(runs):
     # Sliding friction is what holds the slope left in the upper box (at mu = 0.1 it empties
     # flat); rolling friction is what steepens the free cone in the lower box. Measured, means
-    # over seeds: upper 0 deg (mu = 0.1, seeds 1-3) -> 7.8 deg (mu = 0.5, seeds 1-10; every
-    # seed 4.9-10.3); lower 22.8 -> 27.2 deg with rolling friction (seeds 1-10, seed SD 2.2 and
-    # 5.1 deg, so the difference of the means is 4.4 +- 1.8 deg). The bounds ask for about half
-    # of each effect. Three seeds were not enough for the second: an engine change that only
-    # moved the last bits of the forces turned their means from 19.0 -> 24.2 into 24.7 -> 23.9.
+    # over seeds: upper 0 deg (mu = 0.1, seeds 1-3) -> 7.4 deg (mu = 0.5, seeds 1-10; every
+    # seed 3.6-10.7); lower cone through the wide slot 8.5 -> 17.6 deg with rolling friction
+    # (seeds 1-10, seed SD 2.4 and 2.5 deg: the difference of the means is 9.1 +- 1.1 deg;
+    # 7.9-8.3 and 4.9-5.6 g reached the lower box). The bounds ask for about half of each effect.
     upper = {k: mean_pile_angle(runs[k], "upper") for k in ("low_sliding", "sliding")}
-    lower = {k: mean_pile_angle(runs[k], "lower") for k in ("sliding", "sliding_rolling")}
+    lower = {k: mean_pile_angle(runs[k], "lower") for k in ("sliding_wide", "sliding_rolling_wide")}
     assert upper["low_sliding"] + 3.0 < upper["sliding"], upper
-    assert lower["sliding"] + 2.5 < lower["sliding_rolling"], lower
+    assert lower["sliding_wide"] + 4.5 < lower["sliding_rolling_wide"], lower
 
 
 def test_run_folder(tmp_path):

@@ -60,11 +60,13 @@ pub(crate) struct PairOut {
     energy_j: f64,
 }
 
-/// Per-entry outputs of the pair loop, in neighbour-list order.
+/// Per-entry outputs of the pair loop, in neighbour-list order; or, when the loop runs as
+/// one pass ([`pair_forces_into_bodies`]), the per-body sums it made.
 #[derive(Clone, Default)]
 pub(crate) struct PairOutputs {
     state: Vec<PairState>,
     out: Vec<PairOut>,
+    bodies: Vec<BodySums>,
 }
 
 impl PairOutputs {
@@ -95,6 +97,8 @@ impl Context<'_> {
 /// Sphere–sphere contacts of the Verlet list; returns true if an overlap is too deep.
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
+    // Sized here, not at the rebuild: one-pass runs never need them.
+    po.resize(nl.len());
     let too_deep = AtomicBool::new(false);
     (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().with_min_len(ctx.pieces.pairs).for_each(|(h, state, out, &i, &j)| {
         let mut deep = false;
@@ -104,6 +108,31 @@ pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOut
         }
     });
     too_deep.load(Ordering::Relaxed)
+}
+
+/// The pair loop as one pass on the calling thread, each pair added straight to its two bodies
+/// (for a loop too short to share, or one thread): no per-entry outputs to store and gather.
+/// A body's sums see the same additions in the same order as in [`gather`] (gravity, then the
+/// list entries that name its spheres, in list order: those where they are the partner come
+/// first, their owners being lower), so both ways give the same bits. Returns true if an
+/// overlap is too deep.
+#[inline(never)] // a phase of the step: kept apart so profiles show it
+pub(crate) fn pair_forces_into_bodies(ctx: &Context, gravity: Vec3, mass: &[f64], body: &[u32], nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
+    po.bodies.clear();
+    po.bodies.extend(mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
+    let mut deep = false;
+    let NeighborList { owner, partner, history, .. } = nl;
+    let mut out = PairOut::default(); // written by a touching pair, read only then
+    for ((h, &i), &j) in history.iter_mut().zip(owner.iter()).zip(partner.iter()) {
+        let (i, j) = (i as usize, j as usize);
+        let state = pair_contact(ctx, h, &mut out, i, j, &mut deep);
+        if state != PairState::Apart {
+            let (a, b) = (&ctx.views[i], &ctx.views[j]);
+            po.bodies[body[i] as usize].add_pair(state, &out, a.centre, a.radius, 1.0);
+            po.bodies[body[j] as usize].add_pair(state, &out, b.centre, b.radius, -1.0);
+        }
+    }
+    deep
 }
 
 /// Contact of one sphere pair, written to `out` only when they touch (otherwise the history is
@@ -299,7 +328,9 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
         .collect()
 }
 
-/// Per-body sums of pair and wall contributions plus gravity, in a fixed order; also each
+/// Per-body sums of pair and wall contributions plus gravity, in a fixed order: gravity, the
+/// list entries naming the body's spheres in list order (as partner, then as owner), then its
+/// walls; `single_pass` takes the first three from [`pair_forces_into_bodies`]. Also each
 /// body's strain energy (J) and the walls' loads. With `kick = Some(h)` each body then gets its
 /// half kick in the same pass (one pass over the bodies fewer a step); returns true if a body's
 /// state is then no longer finite. The constant rolling torques of all a body's
@@ -312,6 +343,7 @@ pub(crate) fn gather(
     dt: f64,
     kick: Option<f64>,
     items: usize,
+    single_pass: bool,
     nl: &NeighborList,
     po: &PairOutputs,
     radius: &[f64],
@@ -323,18 +355,27 @@ pub(crate) fn gather(
     absorbed.resize(b.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = b;
     let bodies = (force, torque, absorbed, &*mass, &*pos, &*first, &*count, &*inertia, omega, vel, ang_mom, &*orient);
-    let non_finite = bodies.into_par_iter().with_min_len(items).map(
-        |(f, t, u, m, x, first, count, inertia, omega, v, l, q)| {
-            let mut sum = BodySums { force: scale(gravity, *m), torque: ZERO, rolling: ZERO, energy: 0.0 };
-            for s in *first as usize..(*first + *count) as usize {
-                let lever = radius[s];
-                let own = nl.start[s] as usize..nl.start[s + 1] as usize;
-                for (state, o) in po.state[own.clone()].iter().zip(&po.out[own]) {
-                    sum.add_pair(*state, o, *x, lever, 1.0);
-                }
-                for &k in &nl.rslot[nl.rstart[s] as usize..nl.rstart[s + 1] as usize] {
+    let non_finite = bodies.into_par_iter().with_min_len(items).enumerate().map(
+        |(bi, (f, t, u, m, x, first, count, inertia, omega, v, l, q))| {
+            let spheres = *first as usize..(*first + *count) as usize;
+            let mut sum = if single_pass {
+                po.bodies[bi]
+            } else {
+                let mut sum = BodySums::with_weight(gravity, *m);
+                // The body's spheres as partners: one run of slots, ascending (see the rebuild).
+                for &k in &nl.rslot[nl.rstart[spheres.start] as usize..nl.rstart[spheres.end] as usize] {
+                    let lever = radius[nl.partner[k as usize] as usize];
                     sum.add_pair(po.state[k as usize], &po.out[k as usize], *x, lever, -1.0);
                 }
+                for s in spheres.clone() {
+                    let own = nl.start[s] as usize..nl.start[s + 1] as usize;
+                    for (state, o) in po.state[own.clone()].iter().zip(&po.out[own]) {
+                        sum.add_pair(*state, o, *x, radius[s], 1.0);
+                    }
+                }
+                sum
+            };
+            for s in spheres {
                 for c in &wc[s] {
                     sum.force = add(sum.force, c.force);
                     sum.torque = add(sum.torque, c.torque_body);
@@ -377,7 +418,8 @@ pub(crate) fn gather(
 }
 
 /// What the gather adds up for one body.
-struct BodySums {
+#[derive(Clone, Copy)]
+pub(crate) struct BodySums {
     force: Vec3,
     torque: Vec3,
     /// Constant rolling torques, limited together at the end.
@@ -386,6 +428,12 @@ struct BodySums {
 }
 
 impl BodySums {
+    /// The start of every body's sums: its weight.
+    #[inline]
+    fn with_weight(gravity: Vec3, mass: f64) -> Self {
+        BodySums { force: scale(gravity, mass), torque: ZERO, rolling: ZERO, energy: 0.0 }
+    }
+
     /// A pair-list entry, seen from its first sphere (side = 1) or its second (−1; the force and
     /// elastic torque reverse, exactly); x is the body's centre, lever its sphere's radius.
     #[inline]

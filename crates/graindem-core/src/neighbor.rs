@@ -14,7 +14,9 @@ pub struct NeighborList {
     pub owner: Vec<u32>,
     pub partner: Vec<u32>,
     pub history: Vec<ContactHistory>,
-    /// For each sphere j, the pair slots whose partner is j (ascending), for the force gather.
+    /// For each sphere j, the pair slots whose partner is j, for the force gather; the spheres
+    /// of one body (consecutive, the same `body`) share one ascending run
+    /// `rstart[first]..rstart[first + count]`, so a body's partner entries are in list order.
     pub rstart: Vec<u32>,
     pub rslot: Vec<u32>,
     /// Sphere positions when the list was built.
@@ -44,6 +46,20 @@ impl NeighborList {
     }
     pub fn is_empty(&self) -> bool {
         self.partner.is_empty()
+    }
+
+    /// Puts the partner slots of each body's spheres (consecutive spheres with the same `body`)
+    /// in one ascending run; also for a list restored from a checkpoint of an earlier version.
+    pub(crate) fn sort_body_runs(&mut self, body: &[u32]) {
+        let n = body.len().min(self.rstart.len().saturating_sub(1));
+        let mut s = 0;
+        while s < n {
+            let e = s + body[s..n].iter().take_while(|&&b| b == body[s]).count();
+            if e - s > 1 {
+                self.rslot[self.rstart[s] as usize..self.rstart[e] as usize].sort_unstable();
+            }
+            s = e;
+        }
     }
 
     /// Rebuild from scratch. `sphere_map` maps the old sphere indices to the new ones (after a
@@ -140,6 +156,7 @@ impl NeighborList {
             rslot[fill[j as usize] as usize] = k as u32;
             fill[j as usize] += 1;
         }
+        self.sort_body_runs(body);
         self.ref_pos.clear();
         self.ref_pos.extend_from_slice(pos);
         self.builds += 1;

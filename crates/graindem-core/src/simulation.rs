@@ -495,7 +495,6 @@ impl Simulation {
         let s = &self.particles.spheres;
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, map.as_deref());
         self.wall_near = forces::near_walls(&self.nlist.ref_pos, &s.radius, &self.walls, self.skin);
-        self.pair_out.resize(self.nlist.len());
         self.rebuild_requested = false;
     }
 
@@ -539,7 +538,15 @@ impl Simulation {
             pieces: self.pieces,
             max_overlap: self.max_overlap_fraction,
         };
-        let deep_pair = forces::pair_forces(&ctx, &mut self.nlist, &mut self.pair_out);
+        // A list too short to share among threads is walked once, adding each pair to its
+        // bodies; the same bits as the shared loop and its gather (tested across threads).
+        let single_pass = rayon::current_num_threads() == 1 || self.nlist.len() < 2 * self.pieces.pairs;
+        let deep_pair = if single_pass {
+            let (b, s) = (&self.particles.bodies, &self.particles.spheres);
+            forces::pair_forces_into_bodies(&ctx, self.gravity, &b.mass, &s.body, &mut self.nlist, &mut self.pair_out)
+        } else {
+            forces::pair_forces(&ctx, &mut self.nlist, &mut self.pair_out)
+        };
         let deep_wall = forces::wall_forces(&ctx, &self.walls, self.time, &self.wall_near, &mut self.wall_contacts);
         if deep_pair || deep_wall {
             return Err(self.overlap_error());
@@ -549,6 +556,7 @@ impl Simulation {
             self.dt,
             kick,
             self.pieces.items,
+            single_pass,
             &self.nlist,
             &self.pair_out,
             &self.particles.spheres.radius,
@@ -670,7 +678,6 @@ impl Simulation {
         let map = self.apply_order(&keep);
         let s = &self.particles.spheres;
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
-        self.pair_out.resize(self.nlist.len());
         for r in replacements {
             // Fragments move with the parent's rigid motion: no kinetic energy is created beyond
             // the difference in how the parent's mass is spread among them.
@@ -773,10 +780,10 @@ impl Simulation {
 
     /// Rebuild derived caches after loading from a checkpoint.
     pub(crate) fn after_load(&mut self) {
+        self.nlist.sort_body_runs(&self.particles.spheres.body);
         self.pair_table.clear();
         self.prepare_pair_table();
         self.pair_out = PairOutputs::default();
-        self.pair_out.resize(self.nlist.len());
         let radius = &self.particles.spheres.radius;
         self.wall_near = if self.nlist.ref_pos.len() == radius.len() {
             forces::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)
