@@ -117,7 +117,8 @@ fn bed(seed: u64) -> Simulation {
     sim
 }
 
-/// Bit-identical results with 1 and 2 threads.
+/// Bit-identical results with 1 and 2 threads (one thread walks the pair list once, adding
+/// each pair to its bodies; two share the loop and gather: both must add in the same order).
 #[test]
 fn results_do_not_depend_on_thread_count() {
     let run = |threads: usize| {
