@@ -13,9 +13,15 @@ use crate::state::{Bodies, ParticleState};
 #[allow(clippy::too_many_arguments)]
 #[inline]
 pub(crate) fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64, i: Vec3, q: Quat, h: f64) {
+    kick_momenta(v, l, f, t, m, h);
+    *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(q, i, *l) };
+}
+
+/// v += F/m·h, L += τ·h: the half kick without ω.
+#[inline]
+fn kick_momenta(v: &mut Vec3, l: &mut Vec3, f: Vec3, t: Vec3, m: f64, h: f64) {
     axpy(v, h / m, f);
     axpy(l, h, t);
-    *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(q, i, *l) };
 }
 
 /// Half kick then full drift (the first half of a velocity-Verlet step) in one pass over the
@@ -31,11 +37,10 @@ pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64, items: usize) {
                 *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
             } else {
                 // The free rotation reads L only: ω is needed after it, from its body frame.
-                axpy(v, h / *m, *f);
-                axpy(l, h, *t);
+                kick_momenta(v, l, *f, *t, *m, h);
                 let (qn, l_body) = free_rotation(*q, *i, *l, dt);
                 *q = qn;
-                *w = rotate(qn, [l_body[0] / i[0], l_body[1] / i[1], l_body[2] / i[2]]);
+                *w = Bodies::omega_from_body_momentum(qn, *i, l_body);
             }
             axpy(x, dt, *v);
         },

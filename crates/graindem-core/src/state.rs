@@ -69,7 +69,11 @@ impl Bodies {
     /// ω = Q I⁻¹ Qᵀ L.
     #[inline]
     pub fn omega_from_momentum(orient: Quat, inertia: Vec3, l: Vec3) -> Vec3 {
-        let lb = rotate_inv(orient, l);
+        Self::omega_from_body_momentum(orient, inertia, rotate_inv(orient, l))
+    }
+    /// The same from L already in the body frame.
+    #[inline]
+    pub fn omega_from_body_momentum(orient: Quat, inertia: Vec3, lb: Vec3) -> Vec3 {
         rotate(orient, [lb[0] / inertia[0], lb[1] / inertia[1], lb[2] / inertia[2]])
     }
     /// L = Q I Qᵀ ω.
