@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
+use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, PairOut, PairState, Touching};
 use crate::geometry::{Wall, WallHit};
 use crate::integrate;
-use crate::material::RollingModel;
 use crate::math::*;
 use crate::neighbor::NeighborList;
 use crate::parallel::LoopPieces;
@@ -35,31 +35,6 @@ pub struct WallContact {
     pub energy: f64,
 }
 
-/// What a neighbour-list entry holds this step. The gather reads this byte first and touches
-/// the entry's [`PairOut`] only for spheres in contact (about half the list in a settled bed).
-#[derive(Clone, Copy, Default, PartialEq, Eq)]
-#[repr(u8)]
-pub(crate) enum PairState {
-    #[default]
-    Apart,
-    /// In contact; `PairOut::rolling` is the elastic rolling torque on the first sphere's body.
-    Elastic,
-    /// In contact; `PairOut::rolling` is a constant rolling torque per metre of lever.
-    ConstantRolling,
-}
-
-/// Contact of a sphere pair: the gather forms each body's torque from the force and the point.
-#[derive(Clone, Copy, Default)]
-pub(crate) struct PairOut {
-    /// Force on the first sphere (the second gets −force).
-    force: Vec3,
-    point: Vec3,
-    rolling: Vec3,
-    /// Strain-energy shares of the two bodies (J).
-    energy_i: f64,
-    energy_j: f64,
-}
-
 /// Per-entry outputs of the pair loop, in neighbour-list order; or, when the loop runs as
 /// one pass ([`pair_forces_into_bodies`]), the per-body sums it made.
 #[derive(Clone, Default)]
@@ -67,6 +42,8 @@ pub(crate) struct PairOutputs {
     state: Vec<PairState>,
     out: Vec<PairOut>,
     bodies: Vec<BodySums>,
+    /// The one-pass loop's scratch.
+    touching: Touching,
 }
 
 impl PairOutputs {
@@ -81,6 +58,8 @@ pub(crate) struct Context<'a> {
     pub views: &'a [SphereView],
     pub table: &'a [Option<MaterialPair>],
     pub nmat: usize,
+    /// Every material pair's law fits the pair loop's lanes ([`MaterialPair::fits_lanes`]).
+    pub all_fit_lanes: bool,
     pub dt: f64,
     pub pieces: LoopPieces,
     /// Overlap, as a fraction of the smaller radius, above which the run stops.
@@ -89,25 +68,34 @@ pub(crate) struct Context<'a> {
 
 impl Context<'_> {
     #[inline]
-    fn pair(&self, a: u32, b: u32) -> &MaterialPair {
+    pub(crate) fn pair(&self, a: u32, b: u32) -> &MaterialPair {
         self.table[a as usize * self.nmat + b as usize].as_ref().expect("interaction checked before the run")
     }
 }
+
+/// List entries taken together: the pair loop finds and computes a run's touching pairs,
+/// then stores or adds them (a run's scratch stays in the first-level cache).
+const RUN: usize = 512;
 
 /// Sphere–sphere contacts of the Verlet list; returns true if an overlap is too deep.
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     // Sized here, not at the rebuild: one-pass runs never need them.
     po.resize(nl.len());
-    let too_deep = AtomicBool::new(false);
-    (&mut nl.history, &mut po.state, &mut po.out, &nl.owner, &nl.partner).into_par_iter().with_min_len(ctx.pieces.pairs).for_each(|(h, state, out, &i, &j)| {
-        let mut deep = false;
-        *state = pair_contact(ctx, h, out, i as usize, j as usize, &mut deep);
-        if deep {
-            too_deep.store(true, Ordering::Relaxed);
-        }
-    });
-    too_deep.load(Ordering::Relaxed)
+    let NeighborList { owner, partner, history, .. } = nl;
+    let runs = (history.par_chunks_mut(RUN), po.state.par_chunks_mut(RUN), po.out.par_chunks_mut(RUN), owner.par_chunks(RUN), partner.par_chunks(RUN));
+    runs.into_par_iter()
+        .with_min_len((ctx.pieces.pairs / RUN).max(1))
+        .map_init(Touching::default, |t, (h, state, out, owner, partner)| {
+            let too_deep = t.compute(ctx, h, owner, partner);
+            state.fill(PairState::Apart);
+            for (e, s, o) in t.pairs() {
+                state[e] = s;
+                out[e] = *o;
+            }
+            too_deep
+        })
+        .reduce(|| false, |a, b| a || b)
 }
 
 /// The pair loop as one pass on the calling thread, each pair added straight to its two bodies
@@ -120,96 +108,19 @@ pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOut
 pub(crate) fn pair_forces_into_bodies(ctx: &Context, gravity: Vec3, mass: &[f64], body: &[u32], nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     po.bodies.clear();
     po.bodies.extend(mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
-    let mut deep = false;
+    let mut too_deep = false;
     let NeighborList { owner, partner, history, .. } = nl;
-    let mut out = PairOut::default(); // written by a touching pair, read only then
-    for ((h, &i), &j) in history.iter_mut().zip(owner.iter()).zip(partner.iter()) {
-        let (i, j) = (i as usize, j as usize);
-        let state = pair_contact(ctx, h, &mut out, i, j, &mut deep);
-        if state != PairState::Apart {
+    let t = &mut po.touching;
+    for ((h, owner), partner) in history.chunks_mut(RUN).zip(owner.chunks(RUN)).zip(partner.chunks(RUN)) {
+        too_deep |= t.compute(ctx, h, owner, partner);
+        for (e, state, out) in t.pairs() {
+            let (i, j) = (owner[e] as usize, partner[e] as usize);
             let (a, b) = (&ctx.views[i], &ctx.views[j]);
-            po.bodies[body[i] as usize].add_pair(state, &out, a.centre, a.radius, 1.0);
-            po.bodies[body[j] as usize].add_pair(state, &out, b.centre, b.radius, -1.0);
+            po.bodies[body[i] as usize].add_pair(state, out, a.centre, a.radius, 1.0);
+            po.bodies[body[j] as usize].add_pair(state, out, b.centre, b.radius, -1.0);
         }
     }
-    deep
-}
-
-/// Contact of one sphere pair, written to `out` only when they touch (otherwise the history is
-/// reset: a touching pair always leaves a positive overlap in it).
-#[inline]
-fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: usize, j: usize, too_deep: &mut bool) -> PairState {
-    let (a, b) = (&ctx.views[i], &ctx.views[j]);
-    let d = sub(a.pos, b.pos);
-    let (ri, rj) = (a.radius, b.radius);
-    let dist2 = norm2(d);
-    let cut = ri + rj;
-    if dist2 >= cut * cut {
-        if h.overlap != 0.0 {
-            *h = ContactHistory::default();
-        }
-        return PairState::Apart;
-    }
-    let dist = dist2.sqrt();
-    let overlap = cut - dist;
-    if overlap > ctx.max_overlap * ri.min(rj) {
-        *too_deep = true;
-    }
-    let n = scale(d, 1.0 / dist);
-    let c = sub(a.pos, scale(n, ri - 0.5 * overlap));
-    let (rho_i, rho_j) = (sub(c, a.centre), sub(c, b.centre));
-    let vi = add(a.vel, cross(a.omega, rho_i));
-    let vj = add(b.vel, cross(b.omega, rho_j));
-    let mp = ctx.pair(a.material, b.material);
-    let p = PairParams {
-        e_star: mp.e_star,
-        g_star: mp.g_star,
-        r_star: ri * rj / (ri + rj),
-        m_star: 1.0 / (inv_mass_normal(a, rho_i, n) + inv_mass_normal(b, rho_j, n)),
-        m_star_t: 1.0 / (inv_mass_tangential(a.inv_mass, a.inv_inertia, rho_i) + inv_mass_tangential(b.inv_mass, b.inv_inertia, rho_j)),
-        damping: mp.damping,
-        friction: mp.friction,
-        rolling_friction: mp.rolling_friction,
-        rolling_model: mp.rolling_model,
-        rolling_damping: mp.rolling_damping,
-        rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd {
-            1.0 / (1.0 / inertia_about_contact(a) + 1.0 / inertia_about_contact(b))
-        } else {
-            0.0
-        },
-    };
-    let k = ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(a.omega, b.omega) };
-    let f = contact_force(&k, &p, h, ctx.dt);
-    h.overlap = overlap;
-    let (energy_i, energy_j) = if mp.breakable {
-        let (un, ut) = strain_energy(&p, overlap, h);
-        (mp.share * (un + mp.shear_fraction.0 * ut), (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut))
-    } else {
-        (0.0, 0.0)
-    };
-    *out = PairOut { force: f.force, point: c, rolling: f.rolling, energy_i, energy_j };
-    if f.constant_torque {
-        PairState::ConstantRolling
-    } else {
-        PairState::Elastic
-    }
-}
-
-/// 1/m + |ρ × n|²/I of a sphere's body for a unit force along the contact normal n; ρ ∥ n for a
-/// single sphere, whose lever term is then zero (and skipped).
-#[inline]
-fn inv_mass_normal(v: &SphereView, rho: Vec3, n: Vec3) -> f64 {
-    if v.single {
-        v.inv_mass
-    } else {
-        inv_mass_at(v.inv_mass, v.inv_inertia, rho, n)
-    }
-}
-
-/// I + m r² of a sphere's body about a point on the sphere's surface (EPSD rolling inertia).
-#[inline]
-fn inertia_about_contact(v: &SphereView) -> f64 {
-    1.0 / v.inv_inertia + v.radius * v.radius / v.inv_mass
+    too_deep
 }
 
 /// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
@@ -255,14 +166,10 @@ pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[Wall
                     // arm of the tangential force is R − δ/2.
                     let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
                     let rho = sub(cp, v.centre);
+                    let m_star = 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal);
+                    let m_star_t = 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho);
                     let p = PairParams {
-                        e_star: mp.e_star,
-                        g_star: mp.g_star,
-                        r_star: r,
-                        m_star: 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal),
-                        m_star_t: 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho),
-                        damping: mp.damping,
-                        friction: mp.friction,
+                        hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
                         rolling_friction: mp.rolling_friction,
                         rolling_model: mp.rolling_model,
                         rolling_damping: mp.rolling_damping,
@@ -451,18 +358,6 @@ impl BodySums {
         }
         self.energy += if side > 0.0 { o.energy_i } else { o.energy_j };
     }
-}
-
-/// 1/m + |ρ × d|²/I of a body (smallest principal moment I) for a unit force along d at lever ρ.
-#[inline]
-fn inv_mass_at(inv_m: f64, inv_i: f64, rho: Vec3, d: Vec3) -> f64 {
-    inv_m + norm2(cross(rho, d)) * inv_i
-}
-
-/// The same for a force in the tangent plane: the lever is then perpendicular, |ρ|²/I.
-#[inline]
-fn inv_mass_tangential(inv_m: f64, inv_i: f64, rho: Vec3) -> f64 {
-    inv_m + norm2(rho) * inv_i
 }
 
 #[inline]

@@ -1,6 +1,8 @@
 //! Small fixed-size vector and quaternion helpers on plain arrays.
 //!
 //! Plain `[f64; 3]` keeps the state arrays `Copy`, serialisable and free of a linear-algebra dependency.
+//! The vector helpers take any [`Real`], so the contact laws also run on [`crate::lanes::Lanes`].
+pub use crate::lanes::Real;
 
 pub type Vec3 = [f64; 3];
 /// Unit quaternion (w, x, y, z) rotating body-frame vectors into the world frame.
@@ -10,38 +12,43 @@ pub const ZERO: Vec3 = [0.0; 3];
 pub const QUAT_IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
 
 #[inline(always)]
-pub fn add(a: Vec3, b: Vec3) -> Vec3 {
+pub fn add<T: Real>(a: [T; 3], b: [T; 3]) -> [T; 3] {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 #[inline(always)]
-pub fn sub(a: Vec3, b: Vec3) -> Vec3 {
+pub fn sub<T: Real>(a: [T; 3], b: [T; 3]) -> [T; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 #[inline(always)]
-pub fn scale(a: Vec3, s: f64) -> Vec3 {
+pub fn scale<T: Real>(a: [T; 3], s: T) -> [T; 3] {
     [a[0] * s, a[1] * s, a[2] * s]
 }
 #[inline(always)]
-pub fn dot(a: Vec3, b: Vec3) -> f64 {
+pub fn dot<T: Real>(a: [T; 3], b: [T; 3]) -> T {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 #[inline(always)]
-pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
+pub fn cross<T: Real>(a: [T; 3], b: [T; 3]) -> [T; 3] {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 #[inline(always)]
-pub fn norm2(a: Vec3) -> f64 {
+pub fn norm2<T: Real>(a: [T; 3]) -> T {
     dot(a, a)
 }
 #[inline(always)]
-pub fn norm(a: Vec3) -> f64 {
+pub fn norm<T: Real>(a: [T; 3]) -> T {
     dot(a, a).sqrt()
 }
 #[inline(always)]
-pub fn axpy(y: &mut Vec3, a: f64, x: Vec3) {
+pub fn axpy<T: Real>(y: &mut [T; 3], a: T, x: [T; 3]) {
     y[0] += a * x[0];
     y[1] += a * x[1];
     y[2] += a * x[2];
+}
+/// The zero vector of any [`Real`].
+#[inline(always)]
+pub fn zero3<T: Real>() -> [T; 3] {
+    [T::splat(0.0); 3]
 }
 /// `a` scaled to unit length, or zero when `a` is (numerically) zero.
 #[inline]

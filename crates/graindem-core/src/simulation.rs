@@ -534,6 +534,7 @@ impl Simulation {
             views: &self.views,
             table: &self.pair_table,
             nmat: self.materials.len(),
+            all_fit_lanes: self.pair_table.iter().flatten().all(|m| m.fits_lanes()),
             dt: self.dt,
             pieces: self.pieces,
             max_overlap: self.max_overlap_fraction,

@@ -7,6 +7,8 @@ pub mod rolling;
 
 use serde::{Deserialize, Serialize};
 
+pub use hertz_mindlin::HertzMindlin;
+
 use crate::material::{Interaction, Material, RollingModel};
 use crate::math::{norm2, Vec3};
 
@@ -24,19 +26,8 @@ pub struct ContactHistory {
 /// Effective properties of one contact, from the two materials and bodies.
 #[derive(Clone, Copy, Debug)]
 pub struct PairParams {
-    pub e_star: f64,
-    pub g_star: f64,
-    pub r_star: f64,
-    /// Effective masses of the contact point along the normal and in the tangent plane:
-    /// 1/m* = Σ (1/m + |ρ × d|²/I) over the bodies, ρ the lever from the centre of mass. For
-    /// spheres the normal one is EDEM's m* (ρ ∥ n); rotation enters where it moves the point,
-    /// which keeps the dashpots of a thin clump with many contacts within the explicit
-    /// integrator's stability bound.
-    pub m_star: f64,
-    pub m_star_t: f64,
-    /// Dashpot coefficient (≥ 0) giving the pair's restitution.
-    pub damping: f64,
-    pub friction: f64,
+    /// E*, G*, R*, the effective masses, damping and friction (see [`HertzMindlin`]).
+    pub hm: HertzMindlin,
     pub rolling_friction: f64,
     pub rolling_model: RollingModel,
     pub rolling_damping: f64,
@@ -88,6 +79,12 @@ impl MaterialPair {
             breakable: a.breakage.is_some() || b.breakage.is_some(),
         }
     }
+
+    /// Whether the pair loop's lanes can compute this pair's contacts: Hertz–Mindlin with
+    /// constant (or no) rolling torque and no strain energy to track.
+    pub fn fits_lanes(&self) -> bool {
+        !self.breakable && (self.rolling_model == RollingModel::Cdt || self.rolling_friction == 0.0)
+    }
 }
 
 /// Output of a contact law: force on the first body and its rolling torque. Elastic (EPSD)
@@ -107,26 +104,27 @@ pub struct ContactForce {
 /// Kinematics of a contact: unit normal from the second body to the first, overlap, relative
 /// velocity of the first body's contact point and relative angular velocity.
 #[derive(Clone, Copy, Debug)]
-pub struct ContactKinematics {
-    pub normal: Vec3,
-    pub overlap: f64,
-    pub rel_vel: Vec3,
-    pub rel_omega: Vec3,
+pub struct ContactKinematics<T = f64> {
+    pub normal: [T; 3],
+    pub overlap: T,
+    pub rel_vel: [T; 3],
+    pub rel_omega: [T; 3],
 }
 
 /// Elastic strain energy stored in a contact (J): normal (8/15)E*√R*δ^2.5 and tangential ½St|ξ|².
 #[inline]
 pub fn strain_energy(p: &PairParams, overlap: f64, h: &ContactHistory) -> (f64, f64) {
-    let sqrt_rd = (p.r_star * overlap).sqrt();
-    let normal = 8.0 / 15.0 * p.e_star * sqrt_rd * overlap * overlap;
-    let tangential = 4.0 * p.g_star * sqrt_rd * norm2(h.tangential);
+    let hm = &p.hm;
+    let sqrt_rd = (hm.r_star * overlap).sqrt();
+    let normal = 8.0 / 15.0 * hm.e_star * sqrt_rd * overlap * overlap;
+    let tangential = 4.0 * hm.g_star * sqrt_rd * norm2(h.tangential);
     (normal, tangential)
 }
 
 /// Full contact force: Hertz–Mindlin normal and tangential parts plus rolling resistance.
 #[inline]
 pub fn contact_force(k: &ContactKinematics, p: &PairParams, h: &mut ContactHistory, dt: f64) -> ContactForce {
-    let hm = hertz_mindlin::normal_tangential(k, p, h, dt);
+    let hm = hertz_mindlin::normal_tangential(k, &p.hm, &mut h.tangential, dt);
     ContactForce {
         force: hm.force,
         rolling: rolling::rolling_torque(k, p, h, hm.normal_force, hm.normal_stiffness, dt),

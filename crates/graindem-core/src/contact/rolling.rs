@@ -1,5 +1,6 @@
 //! Rolling resistance: constant directional torque (type A) or elastic–plastic spring–dashpot.
 use super::{ContactHistory, ContactKinematics, PairParams};
+use crate::lanes::select3;
 use crate::material::RollingModel;
 use crate::math::*;
 
@@ -13,28 +14,21 @@ pub fn rolling_torque(
     normal_stiffness: f64,
     dt: f64,
 ) -> Vec3 {
-    if p.rolling_friction == 0.0 {
-        return ZERO;
-    }
-    let n = k.normal;
-    // Rolling is the relative rotation about axes in the tangent plane; twist is not resisted.
-    let w = sub(k.rel_omega, scale(n, dot(k.rel_omega, n)));
     match p.rolling_model {
-        RollingModel::Cdt => {
-            let wmag = norm(w);
-            if wmag == 0.0 || normal_force == 0.0 {
+        RollingModel::Cdt => constant_torque(k, p.rolling_friction, normal_force),
+        RollingModel::Epsd => {
+            if p.rolling_friction == 0.0 {
                 return ZERO;
             }
-            scale(w, -p.rolling_friction * normal_force / wmag)
-        }
-        RollingModel::Epsd => {
             // Ai et al. (2011): kr = 2.25 kn μr² R*², elastic torque capped at μr R* Fn,
             // dashpot η·2√(Ir kr) switched off while the torque is fully mobilised.
-            let kr = 2.25 * normal_stiffness * p.rolling_friction.powi(2) * p.r_star.powi(2);
+            let (n, w) = (k.normal, rolling_rate(k));
+            let r_star = p.hm.r_star;
+            let kr = 2.25 * normal_stiffness * p.rolling_friction.powi(2) * r_star.powi(2);
             let mut m = h.rolling;
             m = sub(m, scale(n, dot(m, n)));
             axpy(&mut m, -kr * dt, w);
-            let m_max = p.rolling_friction * p.r_star * normal_force;
+            let m_max = p.rolling_friction * r_star * normal_force;
             let mmag = norm(m);
             let mut total = m;
             if mmag > m_max {
@@ -48,4 +42,21 @@ pub fn rolling_torque(
             total
         }
     }
+}
+
+/// Rolling is the relative rotation about axes in the tangent plane; twist is not resisted.
+#[inline(always)]
+fn rolling_rate<T: Real>(k: &ContactKinematics<T>) -> [T; 3] {
+    sub(k.rel_omega, scale(k.normal, dot(k.rel_omega, k.normal)))
+}
+
+/// Type A: −μr Fn ω̂ against the rolling rate ω (zero while it, μr or Fn is zero). Written over
+/// [`Real`] for the pair loop's lanes.
+#[inline(always)]
+pub fn constant_torque<T: Real>(k: &ContactKinematics<T>, rolling_friction: T, normal_force: T) -> [T; 3] {
+    let zero = T::splat(0.0);
+    let w = rolling_rate(k);
+    let wmag = norm(w);
+    let acting = rolling_friction.ne(zero) & wmag.ne(zero) & normal_force.ne(zero);
+    select3(acting, scale(w, -rolling_friction * normal_force / wmag), zero3())
 }

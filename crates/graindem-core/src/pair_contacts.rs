@@ -1,0 +1,420 @@
+//! Contacts of the sphere pairs of the neighbour list: which pairs touch, and their forces.
+//!
+//! Pairs whose law fits the lanes (Hertz–Mindlin with constant or no rolling torque and no
+//! strain energy to track: what the calibration tests run) are computed [`WIDTH`] at a time
+//! with vector instructions; the others one by one. Both go through the same generic code
+//! ([`touch`] and the contact laws over [`Real`]), so a pair gets the same bits either way
+//! (tested), and the grouping into lanes cannot change a result.
+use std::array::from_fn;
+
+use crate::contact::hertz_mindlin::normal_tangential;
+use crate::contact::rolling::constant_torque;
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, HertzMindlin, MaterialPair, PairParams};
+use crate::forces::Context;
+use crate::lanes::{LaneMask, Lanes, Real, WIDTH};
+use crate::material::RollingModel;
+use crate::math::*;
+use crate::sphere_view::SphereView;
+
+/// What a neighbour-list entry holds this step.
+#[derive(Clone, Copy, Default, PartialEq, Eq, Debug)]
+#[repr(u8)]
+pub(crate) enum PairState {
+    #[default]
+    Apart,
+    /// In contact; `PairOut::rolling` is the elastic rolling torque on the first sphere's body.
+    Elastic,
+    /// In contact; `PairOut::rolling` is a constant rolling torque per metre of lever.
+    ConstantRolling,
+}
+
+/// Contact of a sphere pair: the gather forms each body's torque from the force and the point.
+#[derive(Clone, Copy, Default, PartialEq, Debug)]
+pub(crate) struct PairOut {
+    /// Force on the first sphere (the second gets −force).
+    pub force: Vec3,
+    pub point: Vec3,
+    pub rolling: Vec3,
+    /// Strain-energy shares of the two bodies (J).
+    pub energy_i: f64,
+    pub energy_j: f64,
+}
+
+/// What a contact reads of one sphere and its body: one sphere's values, or one per lane.
+struct Side<T: Real> {
+    pos: [T; 3],
+    radius: T,
+    centre: [T; 3],
+    inv_mass: T,
+    vel: [T; 3],
+    inv_inertia: T,
+    omega: [T; 3],
+    single: T::Mask,
+}
+
+impl Side<f64> {
+    #[inline(always)]
+    fn of(v: &SphereView) -> Self {
+        Side { pos: v.pos, radius: v.radius, centre: v.centre, inv_mass: v.inv_mass, vel: v.vel, inv_inertia: v.inv_inertia, omega: v.omega, single: v.single }
+    }
+}
+
+#[inline(always)]
+fn lanes(f: impl Fn(usize) -> f64) -> Lanes {
+    Lanes(from_fn(f))
+}
+
+#[inline(always)]
+fn vec_lanes(f: impl Fn(usize) -> Vec3) -> [Lanes; 3] {
+    let v: [Vec3; WIDTH] = from_fn(f);
+    from_fn(|c| lanes(|l| v[l][c]))
+}
+
+#[inline(always)]
+fn lane_of(v: [Lanes; 3], l: usize) -> Vec3 {
+    [v[0].0[l], v[1].0[l], v[2].0[l]]
+}
+
+impl Side<Lanes> {
+    #[inline(always)]
+    fn gather(v: [&SphereView; WIDTH]) -> Self {
+        Side {
+            pos: vec_lanes(|l| v[l].pos),
+            radius: lanes(|l| v[l].radius),
+            centre: vec_lanes(|l| v[l].centre),
+            inv_mass: lanes(|l| v[l].inv_mass),
+            vel: vec_lanes(|l| v[l].vel),
+            inv_inertia: lanes(|l| v[l].inv_inertia),
+            omega: vec_lanes(|l| v[l].omega),
+            single: LaneMask(from_fn(|l| v[l].single)),
+        }
+    }
+}
+
+/// Geometry of a touching pair: kinematics, contact point, effective radius and masses.
+struct Touch<T: Real> {
+    k: ContactKinematics<T>,
+    point: [T; 3],
+    r_star: T,
+    m_star: T,
+    m_star_t: T,
+    too_deep: T::Mask,
+}
+
+/// The contact point sits halfway into the overlap; `max_overlap` (a fraction of the smaller
+/// radius) flags an overlap too deep to go on.
+#[inline(always)]
+fn touch<T: Real>(a: &Side<T>, b: &Side<T>, max_overlap: f64) -> Touch<T> {
+    let d = sub(a.pos, b.pos);
+    let (ri, rj) = (a.radius, b.radius);
+    let dist = norm2(d).sqrt();
+    let overlap = ri + rj - dist;
+    let n = scale(d, T::splat(1.0) / dist);
+    let point = sub(a.pos, scale(n, ri - T::splat(0.5) * overlap));
+    let (rho_i, rho_j) = (sub(point, a.centre), sub(point, b.centre));
+    let vi = add(a.vel, cross(a.omega, rho_i));
+    let vj = add(b.vel, cross(b.omega, rho_j));
+    Touch {
+        k: ContactKinematics { normal: n, overlap, rel_vel: sub(vi, vj), rel_omega: sub(a.omega, b.omega) },
+        point,
+        r_star: ri * rj / (ri + rj),
+        m_star: T::splat(1.0) / (inv_mass_normal(a, rho_i, n) + inv_mass_normal(b, rho_j, n)),
+        m_star_t: T::splat(1.0) / (inv_mass_tangential(a.inv_mass, a.inv_inertia, rho_i) + inv_mass_tangential(b.inv_mass, b.inv_inertia, rho_j)),
+        too_deep: overlap.gt(T::splat(max_overlap) * ri.min(rj)),
+    }
+}
+
+/// 1/m + |ρ × n|²/I of a sphere's body for a unit force along the contact normal n; ρ ∥ n for a
+/// single sphere, whose lever term is then zero (and left out).
+#[inline(always)]
+fn inv_mass_normal<T: Real>(s: &Side<T>, rho: [T; 3], n: [T; 3]) -> T {
+    T::select(s.single, s.inv_mass, inv_mass_at(s.inv_mass, s.inv_inertia, rho, n))
+}
+
+/// 1/m + |ρ × d|²/I of a body (smallest principal moment I) for a unit force along d at lever ρ.
+#[inline(always)]
+pub(crate) fn inv_mass_at<T: Real>(inv_m: T, inv_i: T, rho: [T; 3], d: [T; 3]) -> T {
+    inv_m + norm2(cross(rho, d)) * inv_i
+}
+
+/// The same for a force in the tangent plane: the lever is then perpendicular, |ρ|²/I.
+#[inline(always)]
+pub(crate) fn inv_mass_tangential<T: Real>(inv_m: T, inv_i: T, rho: [T; 3]) -> T {
+    inv_m + norm2(rho) * inv_i
+}
+
+/// I + m r² of a sphere's body about a point on the sphere's surface (EPSD rolling inertia).
+#[inline]
+pub(crate) fn inertia_about_contact(v: &SphereView) -> f64 {
+    1.0 / v.inv_inertia + v.radius * v.radius / v.inv_mass
+}
+
+/// Contact of one touching pair under any law, written to `out`.
+fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, a: &SphereView, b: &SphereView, too_deep: &mut bool) -> PairState {
+    let t = touch(&Side::of(a), &Side::of(b), ctx.max_overlap);
+    *too_deep |= t.too_deep;
+    let mp = ctx.pair(a.material, b.material);
+    let p = PairParams {
+        hm: hertz_mindlin_of(mp, t.r_star, t.m_star, t.m_star_t),
+        rolling_friction: mp.rolling_friction,
+        rolling_model: mp.rolling_model,
+        rolling_damping: mp.rolling_damping,
+        rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd {
+            1.0 / (1.0 / inertia_about_contact(a) + 1.0 / inertia_about_contact(b))
+        } else {
+            0.0
+        },
+    };
+    let f = contact_force(&t.k, &p, h, ctx.dt);
+    h.overlap = t.k.overlap;
+    let (energy_i, energy_j) = if mp.breakable {
+        let (un, ut) = strain_energy(&p, t.k.overlap, h);
+        (mp.share * (un + mp.shear_fraction.0 * ut), (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut))
+    } else {
+        (0.0, 0.0)
+    };
+    *out = PairOut { force: f.force, point: t.point, rolling: f.rolling, energy_i, energy_j };
+    if f.constant_torque {
+        PairState::ConstantRolling
+    } else {
+        PairState::Elastic
+    }
+}
+
+/// Hertz–Mindlin parameters of a material pair at a contact's effective radius and masses.
+#[inline(always)]
+pub(crate) fn hertz_mindlin_of(mp: &MaterialPair, r_star: f64, m_star: f64, m_star_t: f64) -> HertzMindlin {
+    HertzMindlin { e_star: mp.e_star, g_star: mp.g_star, r_star, m_star, m_star_t, damping: mp.damping, friction: mp.friction }
+}
+
+/// What one vector of pairs gives: per lane, the contact and the history to store.
+struct LaneContacts {
+    force: [Lanes; 3],
+    point: [Lanes; 3],
+    rolling: [Lanes; 3],
+    overlap: Lanes,
+    tangential: [Lanes; 3],
+    too_deep: LaneMask,
+    state: [PairState; WIDTH],
+}
+
+/// [`WIDTH`] touching pairs whose law fits the lanes (see [`MaterialPair::fits_lanes`]), side
+/// by side; `tangential` holds their stored tangential displacements.
+#[inline(always)]
+fn lane_contacts(ctx: &Context, a: [&SphereView; WIDTH], b: [&SphereView; WIDTH], tangential: [Vec3; WIDTH]) -> LaneContacts {
+    let t = touch(&Side::gather(a), &Side::gather(b), ctx.max_overlap);
+    let mp: [&MaterialPair; WIDTH] = from_fn(|l| ctx.pair(a[l].material, b[l].material));
+    let hm = HertzMindlin {
+        e_star: lanes(|l| mp[l].e_star),
+        g_star: lanes(|l| mp[l].g_star),
+        r_star: t.r_star,
+        m_star: t.m_star,
+        m_star_t: t.m_star_t,
+        damping: lanes(|l| mp[l].damping),
+        friction: lanes(|l| mp[l].friction),
+    };
+    let mut xi = vec_lanes(|l| tangential[l]);
+    let nt = normal_tangential(&t.k, &hm, &mut xi, ctx.dt);
+    let rolling = constant_torque(&t.k, lanes(|l| mp[l].rolling_friction), nt.normal_force);
+    let state = from_fn(|l| if mp[l].rolling_model == RollingModel::Cdt { PairState::ConstantRolling } else { PairState::Elastic });
+    LaneContacts { force: nt.force, point: t.point, rolling, overlap: t.k.overlap, tangential: xi, too_deep: t.too_deep, state }
+}
+
+/// The touching pairs of a run of list entries, in list order, with their contacts.
+#[derive(Clone, Default)]
+pub(crate) struct Touching {
+    /// The scratch arrays keep the length of the longest run seen (so nothing is cleared or
+    /// refilled each run); the first `count` slots hold this run's touching pairs.
+    count: usize,
+    /// The touching pairs' entries, as indices into the run.
+    entry: Vec<u32>,
+    state: Vec<PairState>,
+    out: Vec<PairOut>,
+    /// Positions in `entry` of the pairs left to the lanes.
+    queued: Vec<u32>,
+    /// Entries of the pairs that came apart this step.
+    parted: Vec<u32>,
+}
+
+impl Touching {
+    /// This run's touching pairs: entry (an index into the run), state and contact.
+    pub(crate) fn pairs(&self) -> impl Iterator<Item = (usize, PairState, &PairOut)> {
+        let n = self.count;
+        self.entry[..n].iter().zip(&self.state[..n]).zip(&self.out[..n]).map(|((&e, &s), o)| (e as usize, s, o))
+    }
+
+    /// Finds the touching pairs of one run of the list (`owner`, `partner`, `history` of the
+    /// same entries) and computes their contacts; pairs apart get their history reset (a
+    /// touching pair always leaves a positive overlap in it). True if an overlap is too deep.
+    pub(crate) fn compute(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+        let len = history.len().max(self.entry.len());
+        self.entry.resize(len, 0);
+        self.parted.resize(len, 0);
+        self.state.resize(len, PairState::Apart);
+        self.out.resize(len, PairOut::default());
+        // Whether a pair touches is a coin toss in a bed: every entry is written and only the
+        // touching ones counted, instead of a branch the CPU mispredicts half the time. The
+        // pairs that just came apart are collected the same way, and reset after.
+        let (mut n, mut m) = (0, 0);
+        for (e, ((h, &i), &j)) in history.iter().zip(owner).zip(partner).enumerate() {
+            let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
+            let cut = a.radius + b.radius;
+            let apart = norm2(sub(a.pos, b.pos)) >= cut * cut;
+            self.entry[n] = e as u32;
+            n += usize::from(!apart);
+            self.parted[m] = e as u32;
+            m += usize::from(apart & (h.overlap != 0.0));
+        }
+        self.count = n;
+        for &e in &self.parted[..m] {
+            history[e as usize] = ContactHistory::default();
+        }
+        self.queued.clear();
+        let mut too_deep = false;
+        if ctx.all_fit_lanes {
+            self.queued.extend(0..n as u32);
+        } else {
+            for (t, &e) in self.entry[..n].iter().enumerate() {
+                let e = e as usize;
+                let (a, b) = (&ctx.views[owner[e] as usize], &ctx.views[partner[e] as usize]);
+                if ctx.pair(a.material, b.material).fits_lanes() {
+                    self.queued.push(t as u32);
+                } else {
+                    self.state[t] = pair_contact(ctx, &mut history[e], &mut self.out[t], a, b, &mut too_deep);
+                }
+            }
+        }
+        self.compute_queued(ctx, history, owner, partner) || too_deep
+    }
+
+    /// The queued pairs, on AVX2 where the CPU has it (the same operations, so the same bits).
+    fn compute_queued(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.compute_queued_avx2(ctx, history, owner, partner) };
+        }
+        self.compute_queued_lanes(ctx, history, owner, partner)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn compute_queued_avx2(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+        self.compute_queued_lanes(ctx, history, owner, partner)
+    }
+
+    #[inline(always)]
+    fn compute_queued_lanes(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+        let mut too_deep = false;
+        for chunk in self.queued.chunks(WIDTH) {
+            // A short last chunk repeats its last pair in the spare lanes; their results are dropped.
+            let t: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize);
+            let e: [usize; WIDTH] = from_fn(|l| self.entry[t[l]] as usize);
+            let a = from_fn(|l| &ctx.views[owner[e[l]] as usize]);
+            let b = from_fn(|l| &ctx.views[partner[e[l]] as usize]);
+            let c = lane_contacts(ctx, a, b, from_fn(|l| history[e[l]].tangential));
+            for l in 0..chunk.len() {
+                let h = &mut history[e[l]];
+                h.tangential = lane_of(c.tangential, l);
+                h.overlap = c.overlap.0[l];
+                self.state[t[l]] = c.state[l];
+                self.out[t[l]] = PairOut { force: lane_of(c.force, l), point: lane_of(c.point, l), rolling: lane_of(c.rolling, l), energy_i: 0.0, energy_j: 0.0 };
+                too_deep |= c.too_deep.0[l];
+            }
+        }
+        too_deep
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::material::{Interaction, Material};
+    use crate::parallel::LoopPieces;
+
+    /// A small deterministic generator (the test needs varied, not random, numbers).
+    struct Numbers(u64);
+    impl Numbers {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn vec(&mut self, scale: f64) -> Vec3 {
+            [(self.next() - 0.5) * scale, (self.next() - 0.5) * scale, (self.next() - 0.5) * scale]
+        }
+    }
+
+    /// Pairs of touching spheres of every kind the lanes meet: single spheres and clump members,
+    /// sticking and sliding, with and without stored tangential displacement, spinning or not.
+    fn touching_pairs(count: usize) -> (Vec<SphereView>, Vec<ContactHistory>) {
+        let mut g = Numbers(7);
+        let mut views = Vec::new();
+        let mut history = Vec::new();
+        for k in 0..count {
+            let (ri, rj) = (1e-3 + 2e-3 * g.next(), 1e-3 + 2e-3 * g.next());
+            let normal = normalized(g.vec(1.0));
+            let gap = (ri + rj) * (1.0 - 0.02 * g.next()); // overlaps up to 2 % of the radii
+            let pos = g.vec(0.1);
+            for (p, r, clump) in [(pos, ri, k % 3 == 0), (sub(pos, scale(normal, gap)), rj, k % 5 == 0)] {
+                views.push(SphereView {
+                    pos: p,
+                    radius: r,
+                    centre: if clump { add(p, g.vec(2.0 * r)) } else { p },
+                    inv_mass: 1.0 / (1e-5 + 1e-4 * g.next()),
+                    vel: g.vec(if k % 4 == 0 { 10.0 } else { 0.2 }),
+                    inv_inertia: 1.0 / (1e-10 + 1e-9 * g.next()),
+                    omega: if k % 7 == 0 { ZERO } else { g.vec(50.0) },
+                    material: 0,
+                    single: !clump,
+                });
+            }
+            let tangential = if k % 2 == 0 { ZERO } else { g.vec(if k % 6 == 1 { 1e-3 } else { 1e-6 }) };
+            history.push(ContactHistory { tangential, rolling: ZERO, overlap: 1e-6 });
+        }
+        (views, history)
+    }
+
+    #[test]
+    fn lanes_give_the_bits_of_one_pair_at_a_time() {
+        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
+        let it = Interaction::new(0.405, 0.322, 0.039, RollingModel::Cdt, 0.0).unwrap();
+        let table = vec![Some(MaterialPair::new(&wheat, &wheat, &it))];
+        assert!(table[0].unwrap().fits_lanes());
+        let count = 4 * WIDTH + 3; // a short last vector too
+        let (views, history) = touching_pairs(count);
+        let owner: Vec<u32> = (0..count as u32).map(|k| 2 * k).collect();
+        let partner: Vec<u32> = (0..count as u32).map(|k| 2 * k + 1).collect();
+        let ctx = |all_fit_lanes| Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes };
+
+        // One at a time: the path of pairs whose law does not fit the lanes.
+        let mut one = history.clone();
+        let mut expected = Vec::new();
+        for k in 0..count {
+            let (a, b) = (&views[owner[k] as usize], &views[partner[k] as usize]);
+            let mut out = PairOut::default();
+            let mut deep = false;
+            let state = pair_contact(&ctx(true), &mut one[k], &mut out, a, b, &mut deep);
+            assert!(!deep);
+            expected.push((k, state, out));
+        }
+        let sliding = (0..count).filter(|&k| norm(one[k].tangential) < norm(history[k].tangential)).count();
+        assert!(sliding > 0 && sliding < count, "both sticking and sliding pairs are covered ({sliding} slide)");
+
+        let pairs = |t: &Touching| t.pairs().map(|(e, s, o)| (e, s, *o)).collect::<Vec<_>>();
+        let mut lanes = history.clone();
+        let mut t = Touching::default();
+        assert!(!t.compute(&ctx(true), &mut lanes, &owner, &partner));
+        assert_eq!(pairs(&t), expected);
+        assert_eq!(lanes, one);
+        // Sorted pair by pair (as when some law in the table does not fit): the same.
+        let mut sorted = history.clone();
+        assert!(!t.compute(&ctx(false), &mut sorted, &owner, &partner));
+        assert_eq!(pairs(&t), expected);
+        assert_eq!(sorted, one);
+        // The portable build of the lanes (no AVX2), on the same queue: the same.
+        let mut portable = history.clone();
+        assert!(!t.compute_queued_lanes(&ctx(true), &mut portable, &owner, &partner));
+        assert_eq!(pairs(&t), expected);
+        assert_eq!(portable, one);
+    }
+}
