@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
-use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, PairOut, PairState, Touching};
+use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, PairOut, PairState, Touching, RUN};
 use crate::geometry::{Wall, WallHit};
 use crate::integrate;
 use crate::math::*;
@@ -73,11 +73,8 @@ impl Context<'_> {
     }
 }
 
-/// List entries taken together: the pair loop finds and computes a run's touching pairs,
-/// then stores or adds them (a run's scratch stays in the first-level cache).
-const RUN: usize = 512;
-
-/// Sphere–sphere contacts of the Verlet list; returns true if an overlap is too deep.
+/// Sphere–sphere contacts of the Verlet list, a run of entries at a time; returns true if an
+/// overlap is too deep.
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     // Sized here, not at the rebuild: one-pass runs never need them.

@@ -220,20 +220,38 @@ fn lane_contacts(ctx: &Context, a: [&SphereView; WIDTH], b: [&SphereView; WIDTH]
     LaneContacts { force: nt.force, point: t.point, rolling, overlap: t.k.overlap, tangential: xi, too_deep: t.too_deep, state }
 }
 
+/// Most list entries in one run handed to [`Touching::compute`]: the loop's scratch then
+/// stays in the first-level cache.
+pub(crate) const RUN: usize = 512;
+const _: () = assert!(RUN.is_power_of_two(), "the filter masks indices with RUN - 1");
+
 /// The touching pairs of a run of list entries, in list order, with their contacts.
-#[derive(Clone, Default)]
+#[derive(Clone)]
 pub(crate) struct Touching {
-    /// The scratch arrays keep the length of the longest run seen (so nothing is cleared or
-    /// refilled each run); the first `count` slots hold this run's touching pairs.
+    /// The first `count` slots of the arrays hold this run's touching pairs.
     count: usize,
-    /// The touching pairs' entries, as indices into the run.
-    entry: Vec<u32>,
-    state: Vec<PairState>,
+    /// The touching pairs' entries, as indices into the run. A run's length is known to the
+    /// compiler, so the filter's writes need no bounds checks.
+    entry: Box<[u32; RUN]>,
+    state: Box<[PairState; RUN]>,
     out: Vec<PairOut>,
     /// Positions in `entry` of the pairs left to the lanes.
     queued: Vec<u32>,
     /// Entries of the pairs that came apart this step.
-    parted: Vec<u32>,
+    parted: Box<[u32; RUN]>,
+}
+
+impl Default for Touching {
+    fn default() -> Self {
+        Touching {
+            count: 0,
+            entry: Box::new([0; RUN]),
+            state: Box::new([PairState::Apart; RUN]),
+            out: vec![PairOut::default(); RUN],
+            queued: Vec::with_capacity(RUN),
+            parted: Box::new([0; RUN]),
+        }
+    }
 }
 
 impl Touching {
@@ -247,11 +265,7 @@ impl Touching {
     /// same entries) and computes their contacts; pairs apart get their history reset (a
     /// touching pair always leaves a positive overlap in it). True if an overlap is too deep.
     pub(crate) fn compute(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
-        let len = history.len().max(self.entry.len());
-        self.entry.resize(len, 0);
-        self.parted.resize(len, 0);
-        self.state.resize(len, PairState::Apart);
-        self.out.resize(len, PairOut::default());
+        assert!(history.len() <= RUN && owner.len() == history.len() && partner.len() == history.len(), "a run of at most RUN entries");
         // Whether a pair touches is a coin toss in a bed: every entry is written and only the
         // touching ones counted, instead of a branch the CPU mispredicts half the time. The
         // pairs that just came apart are collected the same way, and reset after.
@@ -260,9 +274,10 @@ impl Touching {
             let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
             let cut = a.radius + b.radius;
             let apart = norm2(sub(a.pos, b.pos)) >= cut * cut;
-            self.entry[n] = e as u32;
+            // n, m <= e < RUN: the masks only tell the compiler so.
+            self.entry[n & (RUN - 1)] = e as u32;
             n += usize::from(!apart);
-            self.parted[m] = e as u32;
+            self.parted[m & (RUN - 1)] = e as u32;
             m += usize::from(apart & (h.overlap != 0.0));
         }
         self.count = n;
