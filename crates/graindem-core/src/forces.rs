@@ -1,12 +1,14 @@
-//! Contact forces of one step. Sphere pairs and sphere–wall contacts are computed in parallel,
-//! each writing only its own slot; the gather then sums them per body in a fixed order, so the
-//! result is bit-identical whatever the number of threads.
+//! Contact forces of one step. Sphere pairs are added to their bodies in list order by parts
+//! of the list in parallel ([`pair_forces`]); sphere–wall contacts are computed in parallel,
+//! each sphere writing only its own; the gather then adds the walls per body in a fixed order.
+//! Every sum is formed in an order that does not depend on the threads: bit-identical results
+//! whatever their number.
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
-use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, PairOut, PairState, Touching, RUN};
+use crate::pair_contacts::{entry_contact, hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, PairOut, PairState, Touching, RUN};
 use crate::geometry::{Wall, WallHit};
 use crate::integrate;
 use crate::math::*;
@@ -35,22 +37,16 @@ pub struct WallContact {
     pub energy: f64,
 }
 
-/// Per-entry outputs of the pair loop, in neighbour-list order; or, when the loop runs as
-/// one pass ([`pair_forces_into_bodies`]), the per-body sums it made.
+/// What the pair loop leaves for the gather: each body's sums of gravity and its pairs, and
+/// the contacts of the entries that cross between the loop's parts (see [`pair_forces`]).
 #[derive(Clone, Default)]
 pub(crate) struct PairOutputs {
+    /// Per list entry, written for crossing entries only.
     state: Vec<PairState>,
     out: Vec<PairOut>,
     bodies: Vec<BodySums>,
-    /// The one-pass loop's scratch.
-    touching: Touching,
-}
-
-impl PairOutputs {
-    pub(crate) fn resize(&mut self, n: usize) {
-        self.state.resize(n, PairState::Apart);
-        self.out.resize(n, PairOut::default());
-    }
+    /// Scratch of each part.
+    touching: Vec<Touching>,
 }
 
 /// What every contact computation reads.
@@ -73,51 +69,123 @@ impl Context<'_> {
     }
 }
 
-/// Sphere–sphere contacts of the Verlet list, a run of entries at a time; returns true if an
-/// overlap is too deep.
+/// Sphere–sphere contacts of the Verlet list, each added straight to its two bodies' sums
+/// (which start with the body's weight), in list order; no per-pair records are stored except
+/// for the few pairs that cross between parts. Returns true if an overlap is too deep.
+///
+/// Threads share the loop as parts: runs of whole bodies with about equal shares of the list.
+/// An entry whose partner lies in a later part (a crossing entry) is computed first, all parts
+/// at once, and stored. Each part then starts its bodies' sums with the crossing entries of
+/// earlier parts that name them (in list order they come first: their owners are lower) and
+/// walks its own entries in list order, taking its own crossing entries from the store. Every
+/// body so sees the same additions in the same order however many parts there are: the result
+/// is bit-identical whatever the number of threads.
 #[inline(never)] // a phase of the step: kept apart so profiles show it
-pub(crate) fn pair_forces(ctx: &Context, nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
-    // Sized here, not at the rebuild: one-pass runs never need them.
-    po.resize(nl.len());
-    let NeighborList { owner, partner, history, .. } = nl;
-    let runs = (history.par_chunks_mut(RUN), po.state.par_chunks_mut(RUN), po.out.par_chunks_mut(RUN), owner.par_chunks(RUN), partner.par_chunks(RUN));
-    runs.into_par_iter()
-        .with_min_len((ctx.pieces.pairs / RUN).max(1))
-        .map_init(Touching::default, |t, (h, state, out, owner, partner)| {
-            let too_deep = t.compute(ctx, h, owner, partner);
-            state.fill(PairState::Apart);
-            for (e, s, o) in t.pairs() {
-                state[e] = s;
-                out[e] = *o;
+pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &[u32], nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
+    let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces.pairs);
+    let parts = cuts.len() - 1;
+    let NeighborList { owner, partner, history, start, rstart, rslot, .. } = nl;
+    let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
+    let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
+    po.bodies.clear();
+    po.bodies.extend(bodies.mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
+    po.touching.resize_with(parts, Touching::default);
+    let mut too_deep = false;
+    if parts > 1 {
+        po.state.resize(owner.len(), PairState::Apart);
+        po.out.resize(owner.len(), PairOut::default());
+        let work = (split_mut(history, &entry_cuts), split_mut(&mut po.state, &entry_cuts), split_mut(&mut po.out, &entry_cuts));
+        too_deep |= work
+            .into_par_iter()
+            .enumerate()
+            .map(|(p, (h, state, out))| {
+                let (first, limit) = (entry_cuts[p], cuts[p + 1] as u32);
+                let mut too_deep = false;
+                for (k, ((h, state), out)) in h.iter_mut().zip(state.iter_mut()).zip(out.iter_mut()).enumerate() {
+                    let (i, j) = (owner[first + k], partner[first + k]);
+                    if j >= limit {
+                        *state = entry_contact(ctx, h, out, i, j, &mut too_deep);
+                    }
+                }
+                too_deep
+            })
+            .reduce(|| false, |a, b| a || b);
+    }
+    let (state, out) = (&po.state, &po.out);
+    let work = (split_mut(history, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
+    too_deep |= work
+        .into_par_iter()
+        .enumerate()
+        .map(|(p, (h, sums, t))| {
+            let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
+            let side = |sums: &mut [BodySums], k: usize, sphere: u32, sign: f64| {
+                let v = &ctx.views[sphere as usize];
+                sums[body[sphere as usize] as usize - b0].add_pair(state[k], &out[k], v.centre, v.radius, sign);
+            };
+            // Crossing entries of earlier parts that name this part's bodies: a body's partner
+            // slots are one ascending run, so those are its first slots.
+            for bi in b0..body_cuts[p + 1] {
+                let spheres = bodies.first[bi] as usize..(bodies.first[bi] + bodies.count[bi]) as usize;
+                for &k in rslot[rstart[spheres.start] as usize..rstart[spheres.end] as usize].iter().take_while(|&&k| (k as usize) < entries.start) {
+                    side(sums, k as usize, partner[k as usize], -1.0);
+                }
+            }
+            let mut too_deep = false;
+            for (r, h) in h.chunks_mut(RUN).enumerate() {
+                let base = entries.start + r * RUN;
+                let run = base..base + h.len();
+                let (owner, partner) = (&owner[run.clone()], &partner[run]);
+                too_deep |= t.compute(ctx, h, owner, partner, limit);
+                let mut crossing = t.crossing().peekable();
+                for (e, state, o) in t.pairs() {
+                    while let Some(c) = crossing.next_if(|&c| c < e) {
+                        side(sums, base + c, owner[c], 1.0);
+                    }
+                    let (i, j) = (owner[e] as usize, partner[e] as usize);
+                    let (a, b) = (&ctx.views[i], &ctx.views[j]);
+                    sums[body[i] as usize - b0].add_pair(state, o, a.centre, a.radius, 1.0);
+                    sums[body[j] as usize - b0].add_pair(state, o, b.centre, b.radius, -1.0);
+                }
+                for c in crossing {
+                    side(sums, base + c, owner[c], 1.0);
+                }
             }
             too_deep
         })
-        .reduce(|| false, |a, b| a || b)
+        .reduce(|| false, |a, b| a || b);
+    too_deep
 }
 
-/// The pair loop as one pass on the calling thread, each pair added straight to its two bodies
-/// (for a loop too short to share, or one thread): no per-entry outputs to store and gather.
-/// A body's sums see the same additions in the same order as in [`gather`] (gravity, then the
-/// list entries that name its spheres, in list order: those where they are the partner come
-/// first, their owners being lower), so both ways give the same bits. Returns true if an
-/// overlap is too deep.
-#[inline(never)] // a phase of the step: kept apart so profiles show it
-pub(crate) fn pair_forces_into_bodies(ctx: &Context, gravity: Vec3, mass: &[f64], body: &[u32], nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
-    po.bodies.clear();
-    po.bodies.extend(mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
-    let mut too_deep = false;
-    let NeighborList { owner, partner, history, .. } = nl;
-    let t = &mut po.touching;
-    for ((h, owner), partner) in history.chunks_mut(RUN).zip(owner.chunks(RUN)).zip(partner.chunks(RUN)) {
-        too_deep |= t.compute(ctx, h, owner, partner);
-        for (e, state, out) in t.pairs() {
-            let (i, j) = (owner[e] as usize, partner[e] as usize);
-            let (a, b) = (&ctx.views[i], &ctx.views[j]);
-            po.bodies[body[i] as usize].add_pair(state, out, a.centre, a.radius, 1.0);
-            po.bodies[body[j] as usize].add_pair(state, out, b.centre, b.radius, -1.0);
+/// First spheres of the pair loop's parts, then the sphere count: up to `threads` parts of
+/// whole bodies, each with about an equal share of the list and at least `min_entries` of it.
+fn part_cuts(start: &[u32], body: &[u32], first: &[u32], threads: usize, min_entries: usize) -> Vec<usize> {
+    let n = body.len();
+    let len = start.last().map_or(0, |&e| e as usize);
+    let parts = threads.min(len / min_entries.max(1)).max(1);
+    let mut cuts = vec![0];
+    for p in 1..parts {
+        let target = len * p / parts;
+        let s = start[..n].partition_point(|&e| (e as usize) < target);
+        if s < n {
+            let s = first[body[s] as usize] as usize;
+            if s > *cuts.last().unwrap() {
+                cuts.push(s);
+            }
         }
     }
-    too_deep
+    cuts.push(n);
+    cuts
+}
+
+/// `v` cut at the offsets `cuts` (first 0, last `v.len()`) into consecutive pieces.
+fn split_mut<'a, T>(mut v: &'a mut [T], cuts: &[usize]) -> Vec<&'a mut [T]> {
+    let mut pieces = Vec::with_capacity(cuts.len() - 1);
+    for w in cuts.windows(2) {
+        let (head, tail) = std::mem::take(&mut v).split_at_mut(w[1] - w[0]);
+        pieces.push(head);
+        v = tail;
+    }
+    pieces
 }
 
 /// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
@@ -232,25 +300,20 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
         .collect()
 }
 
-/// Per-body sums of pair and wall contributions plus gravity, in a fixed order: gravity, the
-/// list entries naming the body's spheres in list order (as partner, then as owner), then its
-/// walls; `single_pass` takes the first three from [`pair_forces_into_bodies`]. Also each
-/// body's strain energy (J) and the walls' loads. With `kick = Some(h)` each body then gets its
-/// half kick in the same pass (one pass over the bodies fewer a step); returns true if a body's
-/// state is then no longer finite. The constant rolling torques of all a body's
-/// contacts are limited together so they cannot reverse its spin within the step (each alone
-/// may, and with several contacts the overshoots compound into a growing oscillation).
+/// Per-body sums of gravity, pairs and walls, in a fixed order: gravity and the pairs as
+/// [`pair_forces`] summed them, then the body's walls. Also each body's strain energy (J) and
+/// the walls' loads. With `kick = Some(h)` each body then gets its half kick in the same pass
+/// (one pass over the bodies fewer a step); returns true if a body's state is then no longer
+/// finite. The constant rolling torques of all a body's contacts are limited together so they
+/// cannot reverse its spin within the step (each alone may, and with several contacts the
+/// overshoots compound into a growing oscillation).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn gather(
-    gravity: Vec3,
     dt: f64,
     kick: Option<f64>,
     items: usize,
-    single_pass: bool,
-    nl: &NeighborList,
     po: &PairOutputs,
-    radius: &[f64],
     wc: &[Vec<WallContact>],
     b: &mut Bodies,
     absorbed: &mut Vec<f64>,
@@ -262,23 +325,7 @@ pub(crate) fn gather(
     let non_finite = bodies.into_par_iter().with_min_len(items).enumerate().map(
         |(bi, (f, t, u, m, x, first, count, inertia, omega, v, l, q))| {
             let spheres = *first as usize..(*first + *count) as usize;
-            let mut sum = if single_pass {
-                po.bodies[bi]
-            } else {
-                let mut sum = BodySums::with_weight(gravity, *m);
-                // The body's spheres as partners: one run of slots, ascending (see the rebuild).
-                for &k in &nl.rslot[nl.rstart[spheres.start] as usize..nl.rstart[spheres.end] as usize] {
-                    let lever = radius[nl.partner[k as usize] as usize];
-                    sum.add_pair(po.state[k as usize], &po.out[k as usize], *x, lever, -1.0);
-                }
-                for s in spheres.clone() {
-                    let own = nl.start[s] as usize..nl.start[s + 1] as usize;
-                    for (state, o) in po.state[own.clone()].iter().zip(&po.out[own]) {
-                        sum.add_pair(*state, o, *x, radius[s], 1.0);
-                    }
-                }
-                sum
-            };
+            let mut sum = po.bodies[bi];
             for s in spheres {
                 for c in &wc[s] {
                     sum.force = add(sum.force, c.force);

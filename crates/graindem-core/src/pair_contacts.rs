@@ -181,6 +181,20 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, a: &Sp
     }
 }
 
+/// One list entry (spheres i and j) on its own: its contact written to `out` if they touch,
+/// else its history reset, as [`Touching::compute`] does for a run.
+pub(crate) fn entry_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: u32, j: u32, too_deep: &mut bool) -> PairState {
+    let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
+    let cut = a.radius + b.radius;
+    if norm2(sub(a.pos, b.pos)) >= cut * cut {
+        if h.overlap != 0.0 {
+            *h = ContactHistory::default();
+        }
+        return PairState::Apart;
+    }
+    pair_contact(ctx, h, out, a, b, too_deep)
+}
+
 /// Hertz–Mindlin parameters of a material pair at a contact's effective radius and masses.
 #[inline(always)]
 pub(crate) fn hertz_mindlin_of(mp: &MaterialPair, r_star: f64, m_star: f64, m_star_t: f64) -> HertzMindlin {
@@ -239,6 +253,9 @@ pub(crate) struct Touching {
     queued: Vec<u32>,
     /// Entries of the pairs that came apart this step.
     parted: Box<[u32; RUN]>,
+    /// Entries whose partner is at or past the run's `limit` (computed elsewhere), and how many.
+    crossing: Box<[u32; RUN]>,
+    crossing_count: usize,
 }
 
 impl Default for Touching {
@@ -250,6 +267,8 @@ impl Default for Touching {
             out: vec![PairOut::default(); RUN],
             queued: Vec::with_capacity(RUN),
             parted: Box::new([0; RUN]),
+            crossing: Box::new([0; RUN]),
+            crossing_count: 0,
         }
     }
 }
@@ -261,25 +280,35 @@ impl Touching {
         self.entry[..n].iter().zip(&self.state[..n]).zip(&self.out[..n]).map(|((&e, &s), o)| (e as usize, s, o))
     }
 
+    /// The run's entries whose partner is at or past `limit`, in list order: left alone.
+    pub(crate) fn crossing(&self) -> impl Iterator<Item = usize> + '_ {
+        self.crossing[..self.crossing_count].iter().map(|&e| e as usize)
+    }
+
     /// Finds the touching pairs of one run of the list (`owner`, `partner`, `history` of the
     /// same entries) and computes their contacts; pairs apart get their history reset (a
-    /// touching pair always leaves a positive overlap in it). True if an overlap is too deep.
-    pub(crate) fn compute(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+    /// touching pair always leaves a positive overlap in it). Entries whose partner is at or
+    /// past `limit` are only listed ([`Touching::crossing`]). True if an overlap is too deep.
+    pub(crate) fn compute(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32], limit: u32) -> bool {
         assert!(history.len() <= RUN && owner.len() == history.len() && partner.len() == history.len(), "a run of at most RUN entries");
         // Whether a pair touches is a coin toss in a bed: every entry is written and only the
         // touching ones counted, instead of a branch the CPU mispredicts half the time. The
-        // pairs that just came apart are collected the same way, and reset after.
-        let (mut n, mut m) = (0, 0);
+        // pairs that just came apart, and those crossing the limit, are listed the same way.
+        let (mut n, mut m, mut c) = (0, 0, 0);
         for (e, ((h, &i), &j)) in history.iter().zip(owner).zip(partner).enumerate() {
             let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
             let cut = a.radius + b.radius;
             let apart = norm2(sub(a.pos, b.pos)) >= cut * cut;
-            // n, m <= e < RUN: the masks only tell the compiler so.
+            let crossing = j >= limit;
+            // n, m, c <= e < RUN: the masks only tell the compiler so.
             self.entry[n & (RUN - 1)] = e as u32;
-            n += usize::from(!apart);
+            n += usize::from(!apart & !crossing);
             self.parted[m & (RUN - 1)] = e as u32;
-            m += usize::from(apart & (h.overlap != 0.0));
+            m += usize::from(apart & !crossing & (h.overlap != 0.0));
+            self.crossing[c & (RUN - 1)] = e as u32;
+            c += usize::from(crossing);
         }
+        self.crossing_count = c;
         self.count = n;
         for &e in &self.parted[..m] {
             history[e as usize] = ContactHistory::default();
@@ -418,12 +447,12 @@ mod tests {
         let pairs = |t: &Touching| t.pairs().map(|(e, s, o)| (e, s, *o)).collect::<Vec<_>>();
         let mut lanes = history.clone();
         let mut t = Touching::default();
-        assert!(!t.compute(&ctx(true), &mut lanes, &owner, &partner));
+        assert!(!t.compute(&ctx(true), &mut lanes, &owner, &partner, u32::MAX));
         assert_eq!(pairs(&t), expected);
         assert_eq!(lanes, one);
         // Sorted pair by pair (as when some law in the table does not fit): the same.
         let mut sorted = history.clone();
-        assert!(!t.compute(&ctx(false), &mut sorted, &owner, &partner));
+        assert!(!t.compute(&ctx(false), &mut sorted, &owner, &partner, u32::MAX));
         assert_eq!(pairs(&t), expected);
         assert_eq!(sorted, one);
         // The portable build of the lanes (no AVX2), on the same queue: the same.

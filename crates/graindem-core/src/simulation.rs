@@ -539,28 +539,17 @@ impl Simulation {
             pieces: self.pieces,
             max_overlap: self.max_overlap_fraction,
         };
-        // A list too short to share among threads is walked once, adding each pair to its
-        // bodies; the same bits as the shared loop and its gather (tested across threads).
-        let single_pass = rayon::current_num_threads() == 1 || self.nlist.len() < 2 * self.pieces.pairs;
-        let deep_pair = if single_pass {
-            let (b, s) = (&self.particles.bodies, &self.particles.spheres);
-            forces::pair_forces_into_bodies(&ctx, self.gravity, &b.mass, &s.body, &mut self.nlist, &mut self.pair_out)
-        } else {
-            forces::pair_forces(&ctx, &mut self.nlist, &mut self.pair_out)
-        };
+        let (b, s) = (&self.particles.bodies, &self.particles.spheres);
+        let deep_pair = forces::pair_forces(&ctx, self.gravity, b, &s.body, &mut self.nlist, &mut self.pair_out);
         let deep_wall = forces::wall_forces(&ctx, &self.walls, self.time, &self.wall_near, &mut self.wall_contacts);
         if deep_pair || deep_wall {
             return Err(self.overlap_error());
         }
         let non_finite = forces::gather(
-            self.gravity,
             self.dt,
             kick,
             self.pieces.items,
-            single_pass,
-            &self.nlist,
             &self.pair_out,
-            &self.particles.spheres.radius,
             &self.wall_contacts,
             &mut self.particles.bodies,
             &mut self.absorbed,

@@ -117,8 +117,9 @@ fn bed(seed: u64) -> Simulation {
     sim
 }
 
-/// Bit-identical results with 1 and 2 threads (one thread walks the pair list once, adding
-/// each pair to its bodies; two share the loop and gather: both must add in the same order).
+/// Bit-identical results with 1, 2 and 3 threads (one thread walks the pair list once, adding
+/// each pair to its bodies; more cut it into parts, with pairs crossing between parts computed
+/// apart: every body must see the same additions in the same order).
 #[test]
 fn results_do_not_depend_on_thread_count() {
     let run = |threads: usize| {
@@ -132,8 +133,10 @@ fn results_do_not_depend_on_thread_count() {
         })
     };
     let (p1, w1) = run(1);
-    let (p2, w2) = run(2);
-    assert!(p1 == p2 && w1 == w2, "positions or spins differ between 1 and 2 threads");
+    for threads in [2, 3] {
+        let (p, w) = run(threads);
+        assert!(p1 == p && w1 == w, "positions or spins differ between 1 and {threads} threads");
+    }
 }
 
 /// A checkpoint taken mid-run continues bit-identically to the uninterrupted run.
