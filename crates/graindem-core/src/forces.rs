@@ -37,16 +37,22 @@ pub struct WallContact {
     pub energy: f64,
 }
 
-/// What the pair loop leaves for the gather: each body's sums of gravity and its pairs, and
-/// the contacts of the entries that cross between the loop's parts (see [`pair_forces`]).
+/// What the pair loop leaves for the gather: each body's sums of gravity and its pairs.
 #[derive(Clone, Default)]
 pub(crate) struct PairOutputs {
-    /// Per list entry, written for crossing entries only.
-    state: Vec<PairState>,
-    out: Vec<PairOut>,
     bodies: Vec<BodySums>,
+    /// Per part of the loop, its touching crossing entries (see [`pair_forces`]), in list order.
+    crossing: Vec<Vec<Crossing>>,
     /// Scratch of each part.
     touching: Vec<Touching>,
+}
+
+/// A touching pair whose partner lies in a later part of the pair loop, computed first.
+#[derive(Clone, Copy)]
+struct Crossing {
+    entry: u32,
+    state: PairState,
+    out: PairOut,
 }
 
 /// What every contact computation reads.
@@ -75,9 +81,9 @@ impl Context<'_> {
 ///
 /// Threads share the loop as parts: runs of whole bodies with about equal shares of the list.
 /// An entry whose partner lies in a later part (a crossing entry) is computed first, all parts
-/// at once, and stored. Each part then starts its bodies' sums with the crossing entries of
-/// earlier parts that name them (in list order they come first: their owners are lower) and
-/// walks its own entries in list order, taking its own crossing entries from the store. Every
+/// at once, and the touching ones stored. Each part then starts its bodies' sums with the
+/// crossing entries of earlier parts that name them (in list order they come first: their
+/// owners are lower) and walks its own entries in list order, its crossing ones among them. Every
 /// body so sees the same additions in the same order however many parts there are: the result
 /// is bit-identical whatever the number of threads.
 #[inline(never)] // a phase of the step: kept apart so profiles show it
@@ -90,65 +96,72 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
     po.bodies.clear();
     po.bodies.extend(bodies.mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
     po.touching.resize_with(parts, Touching::default);
+    po.crossing.resize_with(parts, Vec::new);
     let mut too_deep = false;
     if parts > 1 {
-        po.state.resize(owner.len(), PairState::Apart);
-        po.out.resize(owner.len(), PairOut::default());
-        let work = (split_mut(history, &entry_cuts), split_mut(&mut po.state, &entry_cuts), split_mut(&mut po.out, &entry_cuts));
-        too_deep |= work
+        too_deep |= (split_mut(history, &entry_cuts), &mut po.crossing)
             .into_par_iter()
             .enumerate()
-            .map(|(p, (h, state, out))| {
+            .map(|(p, (h, crossing))| {
                 let (first, limit) = (entry_cuts[p], cuts[p + 1] as u32);
                 let mut too_deep = false;
-                for (k, ((h, state), out)) in h.iter_mut().zip(state.iter_mut()).zip(out.iter_mut()).enumerate() {
+                crossing.clear();
+                for (k, h) in h.iter_mut().enumerate() {
                     let (i, j) = (owner[first + k], partner[first + k]);
                     if j >= limit {
-                        *state = entry_contact(ctx, h, out, i, j, &mut too_deep);
+                        let mut out = PairOut::default();
+                        let state = entry_contact(ctx, h, &mut out, i, j, &mut too_deep);
+                        if state != PairState::Apart {
+                            crossing.push(Crossing { entry: (first + k) as u32, state, out });
+                        }
                     }
                 }
                 too_deep
             })
             .reduce(|| false, |a, b| a || b);
     }
-    let (state, out) = (&po.state, &po.out);
+    let crossing = &po.crossing;
     let work = (split_mut(history, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
     too_deep |= work
         .into_par_iter()
         .enumerate()
         .map(|(p, (h, sums, t))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
-            let side = |sums: &mut [BodySums], k: usize, sphere: u32, sign: f64| {
+            let add = |sums: &mut [BodySums], c: &Crossing, sphere: u32, sign: f64| {
                 let v = &ctx.views[sphere as usize];
-                sums[body[sphere as usize] as usize - b0].add_pair(state[k], &out[k], v.centre, v.radius, sign);
+                sums[body[sphere as usize] as usize - b0].add_pair(c.state, &c.out, v.centre, v.radius, sign);
             };
             // Crossing entries of earlier parts that name this part's bodies: a body's partner
             // slots are one ascending run, so those are its first slots.
             for bi in b0..body_cuts[p + 1] {
                 let spheres = bodies.first[bi] as usize..(bodies.first[bi] + bodies.count[bi]) as usize;
                 for &k in rslot[rstart[spheres.start] as usize..rstart[spheres.end] as usize].iter().take_while(|&&k| (k as usize) < entries.start) {
-                    side(sums, k as usize, partner[k as usize], -1.0);
+                    let from = &crossing[entry_cuts.partition_point(|&c| c <= k as usize) - 1];
+                    if let Ok(x) = from.binary_search_by_key(&k, |c| c.entry) {
+                        add(sums, &from[x], partner[k as usize], -1.0);
+                    }
                 }
             }
+            // Then the part's own entries in list order, its crossing ones among them.
+            let mut own = crossing[p].iter().peekable();
             let mut too_deep = false;
             for (r, h) in h.chunks_mut(RUN).enumerate() {
                 let base = entries.start + r * RUN;
                 let run = base..base + h.len();
-                let (owner, partner) = (&owner[run.clone()], &partner[run]);
-                too_deep |= t.compute(ctx, h, owner, partner, limit);
-                let mut crossing = t.crossing().peekable();
+                let (owner_run, partner_run) = (&owner[run.clone()], &partner[run]);
+                too_deep |= t.compute(ctx, h, owner_run, partner_run, limit);
                 for (e, state, o) in t.pairs() {
-                    while let Some(c) = crossing.next_if(|&c| c < e) {
-                        side(sums, base + c, owner[c], 1.0);
+                    while let Some(c) = own.next_if(|c| (c.entry as usize) < base + e) {
+                        add(sums, c, owner[c.entry as usize], 1.0);
                     }
-                    let (i, j) = (owner[e] as usize, partner[e] as usize);
+                    let (i, j) = (owner_run[e] as usize, partner_run[e] as usize);
                     let (a, b) = (&ctx.views[i], &ctx.views[j]);
                     sums[body[i] as usize - b0].add_pair(state, o, a.centre, a.radius, 1.0);
                     sums[body[j] as usize - b0].add_pair(state, o, b.centre, b.radius, -1.0);
                 }
-                for c in crossing {
-                    side(sums, base + c, owner[c], 1.0);
-                }
+            }
+            for c in own {
+                add(sums, c, owner[c.entry as usize], 1.0);
             }
             too_deep
         })

@@ -253,9 +253,6 @@ pub(crate) struct Touching {
     queued: Vec<u32>,
     /// Entries of the pairs that came apart this step.
     parted: Box<[u32; RUN]>,
-    /// Entries whose partner is at or past the run's `limit` (computed elsewhere), and how many.
-    crossing: Box<[u32; RUN]>,
-    crossing_count: usize,
 }
 
 impl Default for Touching {
@@ -267,8 +264,6 @@ impl Default for Touching {
             out: vec![PairOut::default(); RUN],
             queued: Vec::with_capacity(RUN),
             parted: Box::new([0; RUN]),
-            crossing: Box::new([0; RUN]),
-            crossing_count: 0,
         }
     }
 }
@@ -280,35 +275,27 @@ impl Touching {
         self.entry[..n].iter().zip(&self.state[..n]).zip(&self.out[..n]).map(|((&e, &s), o)| (e as usize, s, o))
     }
 
-    /// The run's entries whose partner is at or past `limit`, in list order: left alone.
-    pub(crate) fn crossing(&self) -> impl Iterator<Item = usize> + '_ {
-        self.crossing[..self.crossing_count].iter().map(|&e| e as usize)
-    }
-
     /// Finds the touching pairs of one run of the list (`owner`, `partner`, `history` of the
     /// same entries) and computes their contacts; pairs apart get their history reset (a
     /// touching pair always leaves a positive overlap in it). Entries whose partner is at or
-    /// past `limit` are only listed ([`Touching::crossing`]). True if an overlap is too deep.
+    /// past `limit` are left alone (computed elsewhere). True if an overlap is too deep.
     pub(crate) fn compute(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32], limit: u32) -> bool {
         assert!(history.len() <= RUN && owner.len() == history.len() && partner.len() == history.len(), "a run of at most RUN entries");
         // Whether a pair touches is a coin toss in a bed: every entry is written and only the
         // touching ones counted, instead of a branch the CPU mispredicts half the time. The
-        // pairs that just came apart, and those crossing the limit, are listed the same way.
-        let (mut n, mut m, mut c) = (0, 0, 0);
+        // pairs that just came apart are listed the same way.
+        let (mut n, mut m) = (0, 0);
         for (e, ((h, &i), &j)) in history.iter().zip(owner).zip(partner).enumerate() {
             let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
             let cut = a.radius + b.radius;
             let apart = norm2(sub(a.pos, b.pos)) >= cut * cut;
             let crossing = j >= limit;
-            // n, m, c <= e < RUN: the masks only tell the compiler so.
+            // n, m <= e < RUN: the masks only tell the compiler so.
             self.entry[n & (RUN - 1)] = e as u32;
             n += usize::from(!apart & !crossing);
             self.parted[m & (RUN - 1)] = e as u32;
             m += usize::from(apart & !crossing & (h.overlap != 0.0));
-            self.crossing[c & (RUN - 1)] = e as u32;
-            c += usize::from(crossing);
         }
-        self.crossing_count = c;
         self.count = n;
         for &e in &self.parted[..m] {
             history[e as usize] = ContactHistory::default();
