@@ -97,6 +97,7 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
     po.bodies.extend(bodies.mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
     po.touching.resize_with(parts, Touching::default);
     po.crossing.resize_with(parts, Vec::new);
+    po.crossing.iter_mut().for_each(Vec::clear); // one part has none; a last step's are stale
     let mut too_deep = false;
     if parts > 1 {
         too_deep |= (split_mut(history, &entry_cuts), &mut po.crossing)
@@ -105,7 +106,6 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
             .map(|(p, (h, crossing))| {
                 let (first, limit) = (entry_cuts[p], cuts[p + 1] as u32);
                 let mut too_deep = false;
-                crossing.clear();
                 for (k, h) in h.iter_mut().enumerate() {
                     let (i, j) = (owner[first + k], partner[first + k]);
                     if j >= limit {
