@@ -133,12 +133,15 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
             };
             // Crossing entries of earlier parts that name this part's bodies: a body's partner
             // slots are one ascending run, so those are its first slots.
-            for bi in b0..body_cuts[p + 1] {
-                let spheres = bodies.first[bi] as usize..(bodies.first[bi] + bodies.count[bi]) as usize;
-                for &k in rslot[rstart[spheres.start] as usize..rstart[spheres.end] as usize].iter().take_while(|&&k| (k as usize) < entries.start) {
-                    let from = &crossing[entry_cuts.partition_point(|&c| c <= k as usize) - 1];
-                    if let Ok(x) = from.binary_search_by_key(&k, |c| c.entry) {
-                        add(sums, &from[x], partner[k as usize], -1.0);
+            if p > 0 {
+                for bi in b0..body_cuts[p + 1] {
+                    let spheres = bodies.first[bi] as usize..(bodies.first[bi] + bodies.count[bi]) as usize;
+                    let slots = &rslot[rstart[spheres.start] as usize..rstart[spheres.end] as usize];
+                    for &k in slots.iter().take_while(|&&k| (k as usize) < entries.start) {
+                        let from = &crossing[entry_cuts.partition_point(|&c| c <= k as usize) - 1];
+                        if let Ok(x) = from.binary_search_by_key(&k, |c| c.entry) {
+                            add(sums, &from[x], partner[k as usize], -1.0);
+                        }
                     }
                 }
             }
