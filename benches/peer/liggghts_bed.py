@@ -4,9 +4,10 @@ The scene (issue 5): N monodisperse spheres, R = 2 mm, ρ = 1300 kg/m³, G = 6.4
 ν = 0.42, e = 0.405, μ = 0.322, constant-torque rolling friction μr = 0.039, Hertz with
 tangential history, box walls of the same material, gravity, dt = 20 % of the Rayleigh time,
 skin 0.4 mm. Both codes start from the same simple-cubic lattice (spacing 2.2 R, every other
-layer shifted), settle for the same number of steps, and are then timed for the same number
-of steps. The beds are compared (spheres in contact per sphere, bed height, bottom-wall load
-against the weight) so the throughputs are for the same physics.
+layer shifted), settle for the same number of steps, and are then timed over the same windows
+of steps (--repeat of them, 3 by default; each code's best window is its speed, the slowest is
+shown beside it: the machine is shared). The beds are compared (spheres in contact per sphere,
+bed height, bottom-wall load against the weight) so the throughputs are for the same physics.
 
 --grains N adds the multi-sphere scene: N wheat grains of 5 spheres (gd.Clump.ellipsoid of
 6.35 x 3.50 x 2.83 mm, the same sphere positions and radii given to LIGGGHTS' fix
@@ -159,8 +160,7 @@ compute zmax all reduce max z
 thermo_style custom step atoms ke c_cmean c_zmax
 thermo {thermo}
 run {settle}
-run {steps}
-"""
+{timed_runs}"""
 
 
 def write_data(path: Path, pos: np.ndarray, w: float, h: float) -> None:
@@ -171,12 +171,13 @@ def write_data(path: Path, pos: np.ndarray, w: float, h: float) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: int) -> dict:
-    """One LIGGGHTS run of the sphere lattice (n spheres) or of n grains."""
+def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: int, repeat: int) -> dict:
+    """One LIGGGHTS run of the sphere lattice (n spheres) or of n grains: settle, then `repeat`
+    timed windows of `steps` steps."""
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         keys = dict(skin=SKIN, young=2 * G * (1 + NU), nu=NU, e=E_REST, mu=MU, mur=MU_R, rho=RHO,
-                    thermo=steps, settle=settle, steps=steps, n=n)
+                    thermo=steps, settle=settle, timed_runs=f"run {steps}\n" * repeat, n=n)
         if scene == "spheres":
             pos, w = lattice(n)
             h = pos[:, 2].max() + 4 * R
@@ -200,7 +201,7 @@ def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: i
         loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", log)
         thermo = re.findall(r"^\s*(\d+)\s+(\d+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s*$", log, re.M)
         last = thermo[-1]
-        return {"seconds": float(loops[-1][0]), "spheres": int(loops[-1][3]), "contacts_per_sphere": float(last[3]),
+        return {"seconds": [float(loop[0]) for loop in loops[1:]], "spheres": int(loops[-1][3]), "contacts_per_sphere": float(last[3]),
                 "bed_height": float(last[4]) + R, "rss_mb": rss if ranks == 1 else None}
 
 
@@ -231,14 +232,17 @@ def graindem_scene(scene: str, n: int, threads: int):
     return sim, floor
 
 
-def run_graindem_child(scene: str, n: int, settle: int, steps: int, threads: int) -> None:
-    """In a child process: build, settle and time one graindem run; print its result as JSON."""
+def run_graindem_child(scene: str, n: int, settle: int, steps: int, threads: int, repeat: int) -> None:
+    """In a child process: build and settle one graindem run, time `repeat` windows of `steps`
+    steps; print the result as JSON."""
     before = peak_rss_mb(os.getpid())   # Python, numpy and graindem, before any particle
     sim, floor = graindem_scene(scene, n, threads)
     sim.run(steps=settle)
-    t0 = time.perf_counter()
-    sim.run(steps=steps)
-    secs = time.perf_counter() - t0
+    secs = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        sim.run(steps=steps)
+        secs.append(time.perf_counter() - t0)
     pairs, _ = sim.contact_statistics()
     spheres = n if scene == "spheres" else n * GRAIN[3]
     weight = sim.masses().sum() * 9.81
@@ -261,28 +265,30 @@ def bed_height(scene: str, positions: np.ndarray, orientations: np.ndarray) -> f
     return float((positions[:, 2:3] + third_row @ offsets.T).max()) + R
 
 
-def run_graindem(scene: str, n: int, settle: int, steps: int, threads: int) -> dict:
-    out, rss = run_child([sys.executable, __file__, "--child", scene, str(n), str(settle), str(steps), str(threads)])
+def run_graindem(scene: str, n: int, settle: int, steps: int, threads: int, repeat: int) -> dict:
+    out, rss = run_child([sys.executable, __file__, "--child", scene, str(n), str(settle), str(steps), str(threads), str(repeat)])
     if out.returncode != 0:
         raise RuntimeError(f"graindem run failed: {out.stderr[-2000:]}")
     return {**json.loads(out.stdout.strip().splitlines()[-1]), "rss_mb": rss}
 
 
-def table(scene: str, n: int, settle: int, steps: int, exe: str) -> None:
-    rows = [("LIGGGHTS 3.8", 1, run_liggghts(exe, scene, n, settle, steps, 1))]
+def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) -> None:
+    rows = [("LIGGGHTS 3.8", 1, run_liggghts(exe, scene, n, settle, steps, 1, repeat))]
     if shutil.which("mpirun"):
-        rows.append(("LIGGGHTS 3.8 (MPI)", 2, run_liggghts(exe, scene, n, settle, steps, 2)))
-    rows += [("graindem", t, run_graindem(scene, n, settle, steps, t)) for t in (1, 2)]
+        rows.append(("LIGGGHTS 3.8 (MPI)", 2, run_liggghts(exe, scene, n, settle, steps, 2, repeat)))
+    rows += [("graindem", t, run_graindem(scene, n, settle, steps, t, repeat)) for t in (1, 2)]
     label = f"{n} spheres" if scene == "spheres" else f"{n} grains x {GRAIN[3]} spheres"
-    print(f"\n{label}: {settle} steps to settle, {steps} timed")
-    print(f"{'code':<22}{'ranks/threads':>14}{'sphere-steps/s':>16}{'contacts/sphere':>17}{'bed height mm':>15}{'peak RSS MB':>13}")
+    # This machine is shared: each code's best window is its speed, the slowest shows the noise.
+    print(f"\n{label}: {settle} steps to settle, then {repeat} timed window(s) of {steps}; the best and the slowest")
+    print(f"{'code':<22}{'ranks/threads':>14}{'sphere-steps/s':>16}{'slowest':>11}{'contacts/sphere':>17}{'bed height mm':>15}{'peak RSS MB':>13}")
     for name, k, r in rows:
-        rate = r["spheres"] * steps / r["seconds"]
+        best, slowest = (r["spheres"] * steps / f(r["seconds"]) for f in (min, max))
         rss = "-" if r["rss_mb"] is None else f"{r['rss_mb']:.0f}"
-        print(f"{name:<22}{k:>14}{rate:>16.3e}{r['contacts_per_sphere']:>17.2f}{1e3 * r['bed_height']:>15.2f}{rss:>13}")
+        print(f"{name:<22}{k:>14}{best:>16.3e}{slowest:>11.2e}{r['contacts_per_sphere']:>17.2f}{1e3 * r['bed_height']:>15.2f}{rss:>13}")
     lig1, g1, g2 = rows[0][2], rows[-2][2], rows[-1][2]
-    print(f"graindem/LIGGGHTS (1 core): {lig1['seconds'] / g1['seconds']:.2f}x; graindem 2 threads / 1 thread: "
-          f"{g1['seconds'] / g2['seconds']:.2f}x; peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f}; "
+    t_lig1, t_g1, t_g2 = (min(r["seconds"]) for r in (lig1, g1, g2))
+    print(f"graindem/LIGGGHTS (1 core): {t_lig1 / t_g1:.2f}x; graindem 2 threads / 1 thread: {t_g1 / t_g2:.2f}x; "
+          f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f}; "
           f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}; graindem's process before any "
           f"particle: {g1['rss_before_particles_mb']:.0f} MB")
 
@@ -295,7 +301,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, nargs="*", default=[10000], help="sphere counts of the sphere scene")
     ap.add_argument("--settle", type=int, default=20000, help="steps before timing (same for both codes)")
-    ap.add_argument("--steps", type=int, default=2000, help="timed steps")
+    ap.add_argument("--steps", type=int, default=2000, help="timed steps per window")
+    ap.add_argument("--repeat", type=int, default=3, help="timed windows after settling; each code's best is kept")
     ap.add_argument("--grains", type=int, nargs="*", default=[], help="grain counts of the multi-sphere scene")
     ap.add_argument("--grain-settle", type=int, default=100000,
                     help="steps before timing the grains (500 grains are at rest after 100 000; 2 000 are still falling after 30 000)")
@@ -303,9 +310,9 @@ def main() -> None:
     exe = ensure_liggghts()
     print(f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} at the start")
     for n in args.n:
-        table("spheres", n, args.settle, args.steps, exe)
+        table("spheres", n, args.settle, args.steps, args.repeat, exe)
     for n in args.grains:
-        table("grains", n, args.grain_settle, args.steps, exe)
+        table("grains", n, args.grain_settle, args.steps, args.repeat, exe)
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 
