@@ -1,5 +1,5 @@
 //! Contact forces of one step. Sphere pairs are added to their bodies in list order by parts
-//! of the list in parallel ([`pair_forces`]); sphere–wall contacts are computed in parallel,
+//! of the list in parallel (`pair_forces`); sphere–wall contacts are computed in parallel,
 //! each sphere writing only its own; the gather then adds the walls per body in a fixed order.
 //! Every sum is formed in an order that does not depend on the threads: bit-identical results
 //! whatever their number.

@@ -16,7 +16,7 @@ use crate::material::RollingModel;
 use crate::math::*;
 use crate::sphere_view::SphereView;
 
-/// What a neighbour-list entry holds this step.
+/// Whether a pair touches this step, and how its rolling torque is to be read.
 #[derive(Clone, Copy, Default, PartialEq, Eq, Debug)]
 #[repr(u8)]
 pub(crate) enum PairState {
@@ -28,7 +28,8 @@ pub(crate) enum PairState {
     ConstantRolling,
 }
 
-/// Contact of a sphere pair: the gather forms each body's torque from the force and the point.
+/// Contact of a sphere pair; each body's torque is formed from the force and the point when
+/// the pair is added to it ([`crate::forces::pair_forces`]).
 #[derive(Clone, Copy, Default, PartialEq, Debug)]
 pub(crate) struct PairOut {
     /// Force on the first sphere (the second gets −force).
