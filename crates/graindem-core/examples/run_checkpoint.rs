@@ -1,12 +1,14 @@
 //! Profiling harness: continue a checkpoint for a number of steps and print the throughput.
-//! `cargo run --release -p graindem-core --example run_checkpoint -- BED.ckpt STEPS THREADS`
-//! (under `perf record` or `valgrind --tool=callgrind` to see where the time goes).
+//! `cargo run --release -p graindem-core --example run_checkpoint -- BED.ckpt STEPS THREADS [--hash]`
+//! (under `perf record` or `valgrind --tool=callgrind` to see where the time goes). `--hash`
+//! also prints a hash (FNV-1a) of every body's position, spin and velocity bits at the end, to
+//! check that an engine change, or a thread count, leaves the results bit for bit the same.
 use std::time::Instant;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 4 {
-        eprintln!("usage: run_checkpoint CHECKPOINT STEPS THREADS");
+        eprintln!("usage: run_checkpoint CHECKPOINT STEPS THREADS [--hash]");
         std::process::exit(2);
     }
     let mut sim = graindem_core::io::checkpoint::load(std::path::Path::new(&args[1])).expect("checkpoint");
@@ -25,4 +27,14 @@ fn main() {
         overlap,
         sim.neighbor_builds()
     );
+    if args.get(4).map(String::as_str) == Some("--hash") {
+        let b = &sim.particles.bodies;
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        for v in b.pos.iter().chain(&b.omega).chain(&b.vel) {
+            for x in v {
+                hash = (hash ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        println!("state hash {hash:016x}");
+    }
 }

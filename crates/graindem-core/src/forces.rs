@@ -127,9 +127,10 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
         .enumerate()
         .map(|(p, (h, sums, t))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
-            let add = |sums: &mut [BodySums], c: &Crossing, sphere: u32, sign: f64| {
+            // A pair seen from one of its spheres (sign 1 for the owner, −1 for the partner).
+            let add = |sums: &mut [BodySums], state: PairState, out: &PairOut, sphere: u32, sign: f64| {
                 let v = &ctx.views[sphere as usize];
-                sums[body[sphere as usize] as usize - b0].add_pair(c.state, &c.out, v.centre, v.radius, sign);
+                sums[body[sphere as usize] as usize - b0].add_pair(state, out, v.centre, v.radius, sign);
             };
             // Crossing entries of earlier parts that name this part's bodies: a body's partner
             // slots are one ascending run, so those are its first slots.
@@ -140,7 +141,7 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
                     for &k in slots.iter().take_while(|&&k| (k as usize) < entries.start) {
                         let from = &crossing[entry_cuts.partition_point(|&c| c <= k as usize) - 1];
                         if let Ok(x) = from.binary_search_by_key(&k, |c| c.entry) {
-                            add(sums, &from[x], partner[k as usize], -1.0);
+                            add(sums, from[x].state, &from[x].out, partner[k as usize], -1.0);
                         }
                     }
                 }
@@ -155,16 +156,14 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
                 too_deep |= t.compute(ctx, h, owner_run, partner_run, limit);
                 for (e, state, o) in t.pairs() {
                     while let Some(c) = own.next_if(|c| (c.entry as usize) < base + e) {
-                        add(sums, c, owner[c.entry as usize], 1.0);
+                        add(sums, c.state, &c.out, owner[c.entry as usize], 1.0);
                     }
-                    let (i, j) = (owner_run[e] as usize, partner_run[e] as usize);
-                    let (a, b) = (&ctx.views[i], &ctx.views[j]);
-                    sums[body[i] as usize - b0].add_pair(state, o, a.centre, a.radius, 1.0);
-                    sums[body[j] as usize - b0].add_pair(state, o, b.centre, b.radius, -1.0);
+                    add(sums, state, o, owner_run[e], 1.0);
+                    add(sums, state, o, partner_run[e], -1.0);
                 }
             }
             for c in own {
-                add(sums, c, owner[c.entry as usize], 1.0);
+                add(sums, c.state, &c.out, owner[c.entry as usize], 1.0);
             }
             too_deep
         })

@@ -14,9 +14,10 @@ pub struct NeighborList {
     pub owner: Vec<u32>,
     pub partner: Vec<u32>,
     pub history: Vec<ContactHistory>,
-    /// For each sphere j, the pair slots whose partner is j, for the force gather; the spheres
-    /// of one body (consecutive, the same `body`) share one ascending run
-    /// `rstart[first]..rstart[first + count]`, so a body's partner entries are in list order.
+    /// For each sphere j, the pair slots whose partner is j (the pair loop's parts find the
+    /// crossing pairs of earlier parts through them); the spheres of one body (consecutive, the
+    /// same `body`) share one ascending run `rstart[first]..rstart[first + count]`, so a body's
+    /// partner entries are in list order.
     pub rstart: Vec<u32>,
     pub rslot: Vec<u32>,
     /// Sphere positions when the list was built.
@@ -105,7 +106,7 @@ impl NeighborList {
         for (partners, lengths) in &tasks {
             partner.extend_from_slice(partners);
             for &len in lengths {
-                owner.extend(std::iter::repeat(i).take(len as usize));
+                owner.extend(std::iter::repeat_n(i, len as usize));
                 start.push(start[i as usize] + len);
                 i += 1;
             }
@@ -138,7 +139,7 @@ impl NeighborList {
             }
         }
         self.spare = Spare { owner: old_owner, partner: old_partner, history: old_history };
-        // Reverse index for the gather.
+        // Reverse index: each sphere's slots as partner.
         let count = &mut self.rstart;
         count.clear();
         count.resize(n + 1, 0);

@@ -28,6 +28,17 @@ pub(crate) enum PairState {
     ConstantRolling,
 }
 
+impl PairState {
+    /// A touching pair's state, by whether its rolling torque is the constant one.
+    fn touching(constant_torque: bool) -> Self {
+        if constant_torque {
+            PairState::ConstantRolling
+        } else {
+            PairState::Elastic
+        }
+    }
+}
+
 /// Contact of a sphere pair; each body's torque is formed from the force and the point when
 /// the pair is added to it ([`crate::forces::pair_forces`]).
 #[derive(Clone, Copy, Default, PartialEq, Debug)]
@@ -175,11 +186,7 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, a: &Sp
         (0.0, 0.0)
     };
     *out = PairOut { force: f.force, point: t.point, rolling: f.rolling, energy_i, energy_j };
-    if f.constant_torque {
-        PairState::ConstantRolling
-    } else {
-        PairState::Elastic
-    }
+    PairState::touching(f.constant_torque)
 }
 
 /// One list entry (spheres i and j) on its own: its contact written to `out` if they touch,
@@ -231,7 +238,7 @@ fn lane_contacts(ctx: &Context, a: [&SphereView; WIDTH], b: [&SphereView; WIDTH]
     let mut xi = vec_lanes(|l| tangential[l]);
     let nt = normal_tangential(&t.k, &hm, &mut xi, ctx.dt);
     let rolling = constant_torque(&t.k, lanes(|l| mp[l].rolling_friction), nt.normal_force);
-    let state = from_fn(|l| if mp[l].rolling_model == RollingModel::Cdt { PairState::ConstantRolling } else { PairState::Elastic });
+    let state = from_fn(|l| PairState::touching(mp[l].rolling_model == RollingModel::Cdt));
     LaneContacts { force: nt.force, point: t.point, rolling, overlap: t.k.overlap, tangential: xi, too_deep: t.too_deep, state }
 }
 
@@ -364,12 +371,12 @@ mod tests {
     use crate::material::{Interaction, Material};
     use crate::parallel::LoopPieces;
 
-    /// A small deterministic generator (the test needs varied, not random, numbers).
+    /// Varied numbers in (0, 1) from the engine's counter-based generator.
     struct Numbers(u64);
     impl Numbers {
         fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+            self.0 += 1;
+            crate::breakage::rng::uniform(7, 0, 0, self.0)
         }
         fn vec(&mut self, scale: f64) -> Vec3 {
             [(self.next() - 0.5) * scale, (self.next() - 0.5) * scale, (self.next() - 0.5) * scale]
@@ -379,7 +386,7 @@ mod tests {
     /// Pairs of touching spheres of every kind the lanes meet: single spheres and clump members,
     /// sticking and sliding, with and without stored tangential displacement, spinning or not.
     fn touching_pairs(count: usize) -> (Vec<SphereView>, Vec<ContactHistory>) {
-        let mut g = Numbers(7);
+        let mut g = Numbers(0);
         let mut views = Vec::new();
         let mut history = Vec::new();
         for k in 0..count {
