@@ -164,30 +164,31 @@ class Simulation:
     def sphere_count(self) -> int:
         """Number of spheres (a clump counts each of its spheres)."""
 
-    # -- observables, per body in the order of ids() unless said --
+    # -- observables, per body in the order of ids() unless said; the float arrays come as the
+    # bytes of a native float64 array (numpy.frombuffer reads them), flat --
     def ids(self) -> list[int]:
         """Body ids."""
-    def positions(self) -> list[float]:
-        """Centres of mass, m, flat (x, y, z) per body."""
-    def velocities(self) -> list[float]:
-        """Velocities, m/s, flat."""
-    def angular_velocities(self) -> list[float]:
-        """Angular velocities, rad/s, flat."""
-    def angular_momenta(self) -> list[float]:
-        """Angular momenta about the centre of mass, kg m²/s, flat."""
-    def orientations(self) -> list[float]:
-        """Orientation quaternions (w, x, y, z), flat."""
-    def forces(self) -> list[float]:
-        """Net force on each body (contacts and gravity), N, flat."""
-    def masses(self) -> list[float]:
+    def positions(self) -> bytes:
+        """Centres of mass, m, (x, y, z) per body."""
+    def velocities(self) -> bytes:
+        """Velocities, m/s."""
+    def angular_velocities(self) -> bytes:
+        """Angular velocities, rad/s."""
+    def angular_momenta(self) -> bytes:
+        """Angular momenta about the centre of mass, kg m²/s."""
+    def orientations(self) -> bytes:
+        """Orientation quaternions (w, x, y, z)."""
+    def forces(self) -> bytes:
+        """Net force on each body (contacts and gravity), N."""
+    def masses(self) -> bytes:
         """Masses, kg."""
-    def diameters(self) -> list[float]:
+    def diameters(self) -> bytes:
         """Volume-equivalent diameters, m."""
-    def principal_inertia(self) -> list[float]:
-        """Principal moments of inertia, kg m², flat."""
-    def sphere_positions(self) -> list[float]:
-        """Sphere centres, m, flat, per sphere."""
-    def sphere_radii(self) -> list[float]:
+    def principal_inertia(self) -> bytes:
+        """Principal moments of inertia, kg m²."""
+    def sphere_positions(self) -> bytes:
+        """Sphere centres, m, per sphere."""
+    def sphere_radii(self) -> bytes:
         """Sphere radii, m, per sphere."""
     def sphere_bodies(self) -> list[int]:
         """Id of the body each sphere belongs to."""

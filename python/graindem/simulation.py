@@ -14,6 +14,12 @@ from graindem.progress import Progress
 SimulationError = _core.SimulationError
 
 
+def _array(native: bytes) -> np.ndarray:
+    """A writable float64 array of the core's per-body values (sent as the bytes of a native
+    array)."""
+    return np.frombuffer(native, dtype=np.float64).copy()
+
+
 def _vec3(name: str, v) -> tuple[float, float, float]:
     a = np.asarray(v, dtype=float).reshape(-1)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
@@ -290,29 +296,29 @@ class Simulation:
         return np.array(self._core.ids(), dtype=np.int64)
 
     def positions(self) -> np.ndarray:
-        return np.array(self._core.positions()).reshape(-1, 3)
+        return _array(self._core.positions()).reshape(-1, 3)
 
     def velocities(self) -> np.ndarray:
-        return np.array(self._core.velocities()).reshape(-1, 3)
+        return _array(self._core.velocities()).reshape(-1, 3)
 
     def angular_velocities(self) -> np.ndarray:
-        return np.array(self._core.angular_velocities()).reshape(-1, 3)
+        return _array(self._core.angular_velocities()).reshape(-1, 3)
 
     def angular_momenta(self) -> np.ndarray:
-        return np.array(self._core.angular_momenta()).reshape(-1, 3)
+        return _array(self._core.angular_momenta()).reshape(-1, 3)
 
     def orientations(self) -> np.ndarray:
-        return np.array(self._core.orientations()).reshape(-1, 4)
+        return _array(self._core.orientations()).reshape(-1, 4)
 
     def forces(self) -> np.ndarray:
-        return np.array(self._core.forces()).reshape(-1, 3)
+        return _array(self._core.forces()).reshape(-1, 3)
 
     def masses(self) -> np.ndarray:
-        return np.array(self._core.masses())
+        return _array(self._core.masses())
 
     def radii(self) -> np.ndarray:
         """Volume-equivalent radius of each body (the sphere radius for a sphere), m."""
-        return 0.5 * np.array(self._core.diameters())
+        return 0.5 * _array(self._core.diameters())
 
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy, J."""
@@ -339,7 +345,7 @@ class Simulation:
     def size_distribution(self, sizes) -> np.ndarray:
         """Cumulative mass fraction passing each size (m): bodies by their mass-equivalent
         diameter, with the fines (all below d_min) counted as passing every size."""
-        d = np.array(self._core.diameters())
+        d = _array(self._core.diameters())
         m = self.masses()
         total = m.sum() + self.fines_mass
         if total <= 0:

@@ -7,8 +7,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairParams};
-use crate::pair_contacts::{entry_contact, hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, PairOut, PairState, Touching, RUN};
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairHistory, PairParams};
+use crate::pair_contacts::{entry_contact, hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, Histories, PairOut, PairState, Touching, RUN};
 use crate::geometry::{Wall, WallHit};
 use crate::integrate;
 use crate::math::*;
@@ -90,7 +90,7 @@ impl Context<'_> {
 pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &[u32], nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
     let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces.pairs);
     let parts = cuts.len() - 1;
-    let NeighborList { owner, partner, history, start, rstart, rslot, .. } = nl;
+    let NeighborList { owner, partner, history, rolling, start, rstart, rslot, .. } = nl;
     let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     po.bodies.clear();
@@ -100,17 +100,17 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
     po.crossing.iter_mut().for_each(Vec::clear); // one part has none; a last step's are stale
     let mut too_deep = false;
     if parts > 1 {
-        too_deep |= (split_mut(history, &entry_cuts), &mut po.crossing)
+        too_deep |= (split_histories(history, rolling, &entry_cuts), &mut po.crossing)
             .into_par_iter()
             .enumerate()
-            .map(|(p, (h, crossing))| {
+            .map(|(p, (mut h, crossing))| {
                 let (first, limit) = (entry_cuts[p], cuts[p + 1] as u32);
                 let mut too_deep = false;
-                for (k, h) in h.iter_mut().enumerate() {
+                for k in 0..h.pair.len() {
                     let (i, j) = (owner[first + k], partner[first + k]);
                     if j >= limit {
                         let mut out = PairOut::default();
-                        let state = entry_contact(ctx, h, &mut out, i, j, &mut too_deep);
+                        let state = entry_contact(ctx, &mut h, k, &mut out, i, j, &mut too_deep);
                         if state != PairState::Apart {
                             crossing.push(Crossing { entry: (first + k) as u32, state, out });
                         }
@@ -121,11 +121,11 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
             .reduce(|| false, |a, b| a || b);
     }
     let crossing = &po.crossing;
-    let work = (split_mut(history, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
+    let work = (split_histories(history, rolling, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
     too_deep |= work
         .into_par_iter()
         .enumerate()
-        .map(|(p, (h, sums, t))| {
+        .map(|(p, (mut h, sums, t))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             // A pair seen from one of its spheres (sign 1 for the owner, −1 for the partner).
             let add = |sums: &mut [BodySums], state: PairState, out: &PairOut, sphere: u32, sign: f64| {
@@ -149,11 +149,11 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
             // Then the part's own entries in list order, its crossing ones among them.
             let mut own = crossing[p].iter().peekable();
             let mut too_deep = false;
-            for (r, h) in h.chunks_mut(RUN).enumerate() {
-                let base = entries.start + r * RUN;
-                let run = base..base + h.len();
-                let (owner_run, partner_run) = (&owner[run.clone()], &partner[run]);
-                too_deep |= t.compute(ctx, h, owner_run, partner_run, limit);
+            for lo in (0..entries.len()).step_by(RUN) {
+                let local = lo..(lo + RUN).min(entries.len());
+                let base = entries.start + lo;
+                let (owner_run, partner_run) = (&owner[base..base + local.len()], &partner[base..base + local.len()]);
+                too_deep |= t.compute(ctx, h.run(local), owner_run, partner_run, limit);
                 for (e, state, o) in t.pairs() {
                     while let Some(c) = own.next_if(|c| (c.entry as usize) < base + e) {
                         add(sums, c.state, &c.out, owner[c.entry as usize], 1.0);
@@ -201,6 +201,16 @@ fn split_mut<'a, T>(mut v: &'a mut [T], cuts: &[usize]) -> Vec<&'a mut [T]> {
         v = tail;
     }
     pieces
+}
+
+/// The list's histories cut at the entry offsets `cuts`, as [`split_mut`] cuts one array (the
+/// rolling torques only while the list keeps them).
+fn split_histories<'a>(pair: &'a mut [PairHistory], rolling: &'a mut [Vec3], cuts: &[usize]) -> Vec<Histories<'a>> {
+    let pairs = split_mut(pair, cuts);
+    if rolling.is_empty() {
+        return pairs.into_iter().map(|pair| Histories { pair, rolling: &mut [] }).collect();
+    }
+    pairs.into_iter().zip(split_mut(rolling, cuts)).map(|(pair, rolling)| Histories { pair, rolling }).collect()
 }
 
 /// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).

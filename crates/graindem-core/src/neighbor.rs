@@ -4,6 +4,8 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::contact::PairHistory;
+#[cfg(doc)]
 use crate::contact::ContactHistory;
 use crate::math::*;
 
@@ -13,7 +15,11 @@ pub struct NeighborList {
     pub start: Vec<u32>,
     pub owner: Vec<u32>,
     pub partner: Vec<u32>,
-    pub history: Vec<ContactHistory>,
+    pub history: Vec<PairHistory>,
+    /// Each entry's EPSD rolling torque ([`ContactHistory::rolling`]) while `keep_rolling`
+    /// (a pair law has a rolling spring); empty otherwise.
+    pub rolling: Vec<Vec3>,
+    pub keep_rolling: bool,
     /// For each sphere j, the pair slots whose partner is j (the pair loop's parts find the
     /// crossing pairs of earlier parts through them); the spheres of one body (consecutive, the
     /// same `body`) share one ascending run `rstart[first]..rstart[first + count]`, so a body's
@@ -23,18 +29,20 @@ pub struct NeighborList {
     /// Sphere positions when the list was built.
     pub ref_pos: Vec<Vec3>,
     pub builds: u64,
-    /// The previous build's arrays, kept for their capacity: a rebuild reads the old list
-    /// (for its history) while writing the new one, and a fresh allocation of each array at
-    /// every build left ~12 MB of freed blocks in a 10 000-sphere process (measured).
+    /// The histories a rebuild carries over, kept for their capacity: the arrays are rewritten
+    /// in place, so the allocator sees no new blocks of the list's size at a rebuild (a fresh
+    /// allocation of each array at every build left ~12 MB of freed blocks in a 10 000-sphere
+    /// process, measured).
     #[serde(skip)]
-    spare: Spare,
+    carried: Carried,
 }
 
+/// The pairs in contact when a rebuild starts (most entries are not), with their histories.
 #[derive(Clone, Default)]
-struct Spare {
-    owner: Vec<u32>,
-    partner: Vec<u32>,
-    history: Vec<ContactHistory>,
+struct Carried {
+    pairs: Vec<(u32, u32, PairHistory)>,
+    /// Their rolling torques, while the list keeps them.
+    rolling: Vec<Vec3>,
 }
 
 /// Spheres whose rows one task of the rebuild finds: a few hundred rows in one buffer
@@ -47,6 +55,14 @@ impl NeighborList {
     }
     pub fn is_empty(&self) -> bool {
         self.partner.is_empty()
+    }
+
+    /// Keep each entry's rolling torque (zero to start with), or drop them all.
+    pub(crate) fn set_keep_rolling(&mut self, keep: bool) {
+        if keep != self.keep_rolling {
+            self.keep_rolling = keep;
+            self.rolling = if keep { vec![ZERO; self.len()] } else { Vec::new() };
+        }
     }
 
     /// Puts the partner slots of each body's spheres (consecutive spheres with the same `body`)
@@ -92,11 +108,21 @@ impl NeighborList {
                 (partners, lengths)
             })
             .collect();
-        // The old list moves to the spare arrays (read below for its history); the new one is
-        // written into the previous spares.
-        let old_owner = std::mem::replace(&mut self.owner, std::mem::take(&mut self.spare.owner));
-        let old_partner = std::mem::replace(&mut self.partner, std::mem::take(&mut self.spare.partner));
-        let old_history = std::mem::replace(&mut self.history, std::mem::take(&mut self.spare.history));
+        // The pairs with a history (those in contact), from the old list before it is rewritten.
+        let carried = &mut self.carried;
+        carried.pairs.clear();
+        carried.rolling.clear();
+        for k in 0..self.partner.len() {
+            let h = self.history[k];
+            let rolling = if self.keep_rolling { self.rolling[k] } else { ZERO };
+            if h == PairHistory::default() && rolling == ZERO {
+                continue;
+            }
+            carried.pairs.push((self.owner[k], self.partner[k], h));
+            if self.keep_rolling {
+                carried.rolling.push(rolling);
+            }
+        }
         let (start, owner, partner) = (&mut self.start, &mut self.owner, &mut self.partner);
         start.clear();
         owner.clear();
@@ -112,16 +138,14 @@ impl NeighborList {
             }
         }
         drop(tasks);
-        let history = &mut self.history;
+        let (history, rolling) = (&mut self.history, &mut self.rolling);
         history.clear();
-        history.resize(partner.len(), ContactHistory::default());
-        // Carry the history of pairs that were in the old list.
-        for k in 0..old_partner.len() {
-            let h = old_history[k];
-            if h == ContactHistory::default() {
-                continue;
-            }
-            let (mut a, mut b) = (old_owner[k], old_partner[k]);
+        history.resize(partner.len(), PairHistory::default());
+        if self.keep_rolling {
+            rolling.clear();
+            rolling.resize(partner.len(), ZERO);
+        }
+        for (c, &(mut a, mut b, h)) in carried.pairs.iter().enumerate() {
             if let Some(map) = sphere_map {
                 a = map[a as usize];
                 b = map[b as usize];
@@ -136,9 +160,11 @@ impl NeighborList {
             let row = &partner[start[a] as usize..start[a + 1] as usize];
             if let Ok(pos_in_row) = row.binary_search(&b) {
                 history[start[a] as usize + pos_in_row] = h;
+                if self.keep_rolling {
+                    rolling[start[a] as usize + pos_in_row] = carried.rolling[c];
+                }
             }
         }
-        self.spare = Spare { owner: old_owner, partner: old_partner, history: old_history };
         // Reverse index: each sphere's slots as partner.
         let count = &mut self.rstart;
         count.clear();
@@ -242,5 +268,41 @@ impl CellGrid {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rebuild after the spheres were reordered keeps each pair's history and rolling torque
+    /// with that pair, and resets what came out of range.
+    #[test]
+    fn rebuild_carries_histories_across_a_reorder() {
+        let (r, skin) = (1.0, 0.2);
+        // 0-1 touch, 1-2 are within the skin, 3 is far from all
+        let mut pos = vec![[0.0, 0.0, 0.0], [1.9, 0.0, 0.0], [4.0, 0.0, 0.0], [20.0, 0.0, 0.0]];
+        let radius = vec![r; 4];
+        let body = vec![0, 1, 2, 3];
+        let mut nl = NeighborList::default();
+        nl.set_keep_rolling(true);
+        nl.rebuild(&pos, &radius, &body, skin, None);
+        assert_eq!((nl.owner.clone(), nl.partner.clone()), (vec![0, 1], vec![1, 2]));
+        assert_eq!(nl.rolling.len(), 2);
+        let touching = PairHistory { tangential: [1e-6, 2e-6, 0.0], overlap: 0.1 };
+        (nl.history[0], nl.rolling[0]) = (touching, [0.0, 0.0, 3e-7]);
+        // Reverse the order of the spheres (old k goes to 3 - k) and move sphere 2 out of reach.
+        pos.reverse();
+        pos[1] = [10.0, 0.0, 0.0];
+        let map = [3, 2, 1, 0];
+        nl.rebuild(&pos, &radius, &[3, 2, 1, 0], skin, Some(&map));
+        // The old pair 0-1 is now 2-3, the only entry.
+        assert_eq!((nl.owner.clone(), nl.partner.clone()), (vec![2], vec![3]));
+        assert_eq!((nl.history[0], nl.rolling[0]), (touching, [0.0, 0.0, 3e-7]));
+        nl.set_keep_rolling(false);
+        assert!(nl.rolling.is_empty());
+        nl.rebuild(&pos, &radius, &[3, 2, 1, 0], skin, None);
+        assert_eq!(nl.history[0], touching);
+        assert!(nl.rolling.is_empty());
     }
 }

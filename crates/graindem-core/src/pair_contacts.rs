@@ -9,7 +9,7 @@ use std::array::from_fn;
 
 use crate::contact::hertz_mindlin::normal_tangential;
 use crate::contact::rolling::constant_torque;
-use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, HertzMindlin, MaterialPair, PairParams};
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, HertzMindlin, MaterialPair, PairHistory, PairParams};
 use crate::forces::Context;
 use crate::lanes::{LaneMask, Lanes, Real, WIDTH};
 use crate::material::RollingModel;
@@ -191,16 +191,54 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, a: &Sp
 
 /// One list entry (spheres i and j) on its own: its contact written to `out` if they touch,
 /// else its history reset, as [`Touching::compute`] does for a run.
-pub(crate) fn entry_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, i: u32, j: u32, too_deep: &mut bool) -> PairState {
+pub(crate) fn entry_contact(ctx: &Context, hist: &mut Histories, e: usize, out: &mut PairOut, i: u32, j: u32, too_deep: &mut bool) -> PairState {
     let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
     let cut = a.radius + b.radius;
     if norm2(sub(a.pos, b.pos)) >= cut * cut {
-        if h.overlap != 0.0 {
-            *h = ContactHistory::default();
+        if hist.touched(e) {
+            hist.set(e, &ContactHistory::default());
         }
         return PairState::Apart;
     }
-    pair_contact(ctx, h, out, a, b, too_deep)
+    let mut h = hist.get(e);
+    let state = pair_contact(ctx, &mut h, out, a, b, too_deep);
+    hist.set(e, &h);
+    state
+}
+
+/// The histories of a run of list entries: each entry's [`PairHistory`] and, while the list
+/// keeps them, its rolling torque (`rolling` is empty otherwise).
+pub(crate) struct Histories<'a> {
+    pub pair: &'a mut [PairHistory],
+    pub rolling: &'a mut [Vec3],
+}
+
+impl Histories<'_> {
+    /// Entries `range` of these.
+    pub(crate) fn run(&mut self, range: std::ops::Range<usize>) -> Histories<'_> {
+        let rolling = if self.rolling.is_empty() { &mut [] } else { &mut self.rolling[range.clone()] };
+        Histories { pair: &mut self.pair[range], rolling }
+    }
+
+    /// Entry e's whole history, as the contact laws read it.
+    #[inline]
+    pub(crate) fn get(&self, e: usize) -> ContactHistory {
+        ContactHistory::of_pair(self.pair[e], self.rolling.get(e).copied().unwrap_or(ZERO))
+    }
+
+    #[inline]
+    pub(crate) fn set(&mut self, e: usize, h: &ContactHistory) {
+        self.pair[e] = h.pair_part();
+        if let Some(r) = self.rolling.get_mut(e) {
+            *r = h.rolling;
+        }
+    }
+
+    /// A touching pair always leaves a positive overlap in its history.
+    #[inline]
+    pub(crate) fn touched(&self, e: usize) -> bool {
+        self.pair[e].overlap != 0.0
+    }
 }
 
 /// Hertz–Mindlin parameters of a material pair at a contact's effective radius and masses.
@@ -287,13 +325,14 @@ impl Touching {
     /// same entries) and computes their contacts; pairs apart get their history reset (a
     /// touching pair always leaves a positive overlap in it). Entries whose partner is at or
     /// past `limit` are left alone (computed elsewhere). True if an overlap is too deep.
-    pub(crate) fn compute(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32], limit: u32) -> bool {
-        assert!(history.len() <= RUN && owner.len() == history.len() && partner.len() == history.len(), "a run of at most RUN entries");
+    pub(crate) fn compute(&mut self, ctx: &Context, mut history: Histories, owner: &[u32], partner: &[u32], limit: u32) -> bool {
+        let len = history.pair.len();
+        assert!(len <= RUN && owner.len() == len && partner.len() == len, "a run of at most RUN entries");
         // Whether a pair touches is a coin toss in a bed: every entry is written and only the
         // touching ones counted, instead of a branch the CPU mispredicts half the time. The
         // pairs that just came apart are listed the same way.
         let (mut n, mut m) = (0, 0);
-        for (e, ((h, &i), &j)) in history.iter().zip(owner).zip(partner).enumerate() {
+        for (e, ((h, &i), &j)) in history.pair.iter().zip(owner).zip(partner).enumerate() {
             let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
             let cut = a.radius + b.radius;
             let apart = norm2(sub(a.pos, b.pos)) >= cut * cut;
@@ -306,7 +345,7 @@ impl Touching {
         }
         self.count = n;
         for &e in &self.parted[..m] {
-            history[e as usize] = ContactHistory::default();
+            history.set(e as usize, &ContactHistory::default());
         }
         self.queued.clear();
         let mut too_deep = false;
@@ -319,15 +358,17 @@ impl Touching {
                 if ctx.pair(a.material, b.material).fits_lanes() {
                     self.queued.push(t as u32);
                 } else {
-                    self.state[t] = pair_contact(ctx, &mut history[e], &mut self.out[t], a, b, &mut too_deep);
+                    let mut h = history.get(e);
+                    self.state[t] = pair_contact(ctx, &mut h, &mut self.out[t], a, b, &mut too_deep);
+                    history.set(e, &h);
                 }
             }
         }
-        self.compute_queued(ctx, history, owner, partner) || too_deep
+        self.compute_queued(ctx, history.pair, owner, partner) || too_deep
     }
 
     /// The queued pairs, on AVX2 where the CPU has it (the same operations, so the same bits).
-    fn compute_queued(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+    fn compute_queued(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
@@ -338,12 +379,12 @@ impl Touching {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn compute_queued_avx2(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+    fn compute_queued_avx2(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
         self.compute_queued_lanes(ctx, history, owner, partner)
     }
 
     #[inline(always)]
-    fn compute_queued_lanes(&mut self, ctx: &Context, history: &mut [ContactHistory], owner: &[u32], partner: &[u32]) -> bool {
+    fn compute_queued_lanes(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
         let mut too_deep = false;
         for chunk in self.queued.chunks(WIDTH) {
             // A short last chunk repeats its last pair in the spare lanes; their results are dropped.
@@ -385,7 +426,7 @@ mod tests {
 
     /// Pairs of touching spheres of every kind the lanes meet: single spheres and clump members,
     /// sticking and sliding, with and without stored tangential displacement, spinning or not.
-    fn touching_pairs(count: usize) -> (Vec<SphereView>, Vec<ContactHistory>) {
+    fn touching_pairs(count: usize) -> (Vec<SphereView>, Vec<PairHistory>) {
         let mut g = Numbers(0);
         let mut views = Vec::new();
         let mut history = Vec::new();
@@ -408,7 +449,7 @@ mod tests {
                 });
             }
             let tangential = if k % 2 == 0 { ZERO } else { g.vec(if k % 6 == 1 { 1e-3 } else { 1e-6 }) };
-            history.push(ContactHistory { tangential, rolling: ZERO, overlap: 1e-6 });
+            history.push(PairHistory { tangential, overlap: 1e-6 });
         }
         (views, history)
     }
@@ -432,7 +473,9 @@ mod tests {
             let (a, b) = (&views[owner[k] as usize], &views[partner[k] as usize]);
             let mut out = PairOut::default();
             let mut deep = false;
-            let state = pair_contact(&ctx(true), &mut one[k], &mut out, a, b, &mut deep);
+            let mut h = ContactHistory::of_pair(one[k], ZERO);
+            let state = pair_contact(&ctx(true), &mut h, &mut out, a, b, &mut deep);
+            one[k] = h.pair_part();
             assert!(!deep);
             expected.push((k, state, out));
         }
@@ -442,12 +485,12 @@ mod tests {
         let pairs = |t: &Touching| t.pairs().map(|(e, s, o)| (e, s, *o)).collect::<Vec<_>>();
         let mut lanes = history.clone();
         let mut t = Touching::default();
-        assert!(!t.compute(&ctx(true), &mut lanes, &owner, &partner, u32::MAX));
+        assert!(!t.compute(&ctx(true), Histories { pair: &mut lanes, rolling: &mut [] }, &owner, &partner, u32::MAX));
         assert_eq!(pairs(&t), expected);
         assert_eq!(lanes, one);
         // Sorted pair by pair (as when some law in the table does not fit): the same.
         let mut sorted = history.clone();
-        assert!(!t.compute(&ctx(false), &mut sorted, &owner, &partner, u32::MAX));
+        assert!(!t.compute(&ctx(false), Histories { pair: &mut sorted, rolling: &mut [] }, &owner, &partner, u32::MAX));
         assert_eq!(pairs(&t), expected);
         assert_eq!(sorted, one);
         // The portable build of the lanes (no AVX2), on the same queue: the same.

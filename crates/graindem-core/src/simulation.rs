@@ -161,6 +161,7 @@ impl Simulation {
                     .map(|it| MaterialPair::new(&self.materials[k / n], &self.materials[k % n], it))
             })
             .collect();
+        self.nlist.set_keep_rolling(self.pair_table.iter().flatten().any(MaterialPair::has_rolling_spring));
     }
 
     // ----- particles -----

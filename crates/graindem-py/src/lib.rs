@@ -2,7 +2,7 @@
 use pyo3::create_exception;
 use pyo3::exceptions::{PyIOError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 use std::path::PathBuf;
 
 use graindem_core::breakage::TavaresParams;
@@ -22,8 +22,19 @@ fn to_py(e: SimError) -> PyErr {
     }
 }
 
-fn flat(v: &[Vec3]) -> Vec<f64> {
-    v.iter().flat_map(|x| x.iter().copied()).collect()
+/// Per-body values as the bytes of a native f64 array (the wrapper views them with numpy): a
+/// list of Python floats would cost four times the array, ~5 MB for the positions of 50 000 bodies.
+fn f64_bytes<'py>(py: Python<'py>, len: usize, values: impl Iterator<Item = f64>) -> PyResult<Bound<'py, PyBytes>> {
+    PyBytes::new_with(py, 8 * len, |buf| {
+        for (b, x) in buf.chunks_exact_mut(8).zip(values) {
+            b.copy_from_slice(&x.to_ne_bytes());
+        }
+        Ok(())
+    })
+}
+
+fn vec3_bytes<'py>(py: Python<'py>, v: &[Vec3]) -> PyResult<Bound<'py, PyBytes>> {
+    f64_bytes(py, 3 * v.len(), v.iter().flatten().copied())
 }
 
 #[pyclass(name = "Simulation", module = "graindem._core")]
@@ -334,38 +345,42 @@ impl PySimulation {
     fn ids(&self) -> Vec<u64> {
         self.sim.particles.bodies.id.clone()
     }
-    fn positions(&self) -> Vec<f64> {
-        flat(&self.sim.particles.bodies.pos)
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        vec3_bytes(py, &self.sim.particles.bodies.pos)
     }
-    fn velocities(&self) -> Vec<f64> {
-        flat(&self.sim.particles.bodies.vel)
+    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        vec3_bytes(py, &self.sim.particles.bodies.vel)
     }
-    fn angular_velocities(&self) -> Vec<f64> {
-        flat(&self.sim.particles.bodies.omega)
+    fn angular_velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        vec3_bytes(py, &self.sim.particles.bodies.omega)
     }
-    fn angular_momenta(&self) -> Vec<f64> {
-        flat(&self.sim.particles.bodies.ang_mom)
+    fn angular_momenta<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        vec3_bytes(py, &self.sim.particles.bodies.ang_mom)
     }
-    fn orientations(&self) -> Vec<f64> {
-        self.sim.particles.bodies.orient.iter().flat_map(|q| q.iter().copied()).collect()
+    fn orientations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let q = &self.sim.particles.bodies.orient;
+        f64_bytes(py, 4 * q.len(), q.iter().flatten().copied())
     }
-    fn forces(&self) -> Vec<f64> {
-        flat(&self.sim.particles.bodies.force)
+    fn forces<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        vec3_bytes(py, &self.sim.particles.bodies.force)
     }
-    fn masses(&self) -> Vec<f64> {
-        self.sim.particles.bodies.mass.clone()
+    fn masses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let m = &self.sim.particles.bodies.mass;
+        f64_bytes(py, m.len(), m.iter().copied())
     }
-    fn diameters(&self) -> Vec<f64> {
-        self.sim.particles.bodies.diameter.clone()
+    fn diameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let d = &self.sim.particles.bodies.diameter;
+        f64_bytes(py, d.len(), d.iter().copied())
     }
-    fn principal_inertia(&self) -> Vec<f64> {
-        flat(&self.sim.particles.bodies.inertia)
+    fn principal_inertia<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        vec3_bytes(py, &self.sim.particles.bodies.inertia)
     }
-    fn sphere_positions(&self) -> Vec<f64> {
-        flat(&self.sim.particles.spheres.pos)
+    fn sphere_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        vec3_bytes(py, &self.sim.particles.spheres.pos)
     }
-    fn sphere_radii(&self) -> Vec<f64> {
-        self.sim.particles.spheres.radius.clone()
+    fn sphere_radii<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let r = &self.sim.particles.spheres.radius;
+        f64_bytes(py, r.len(), r.iter().copied())
     }
     fn sphere_bodies(&self) -> Vec<u64> {
         let s = &self.sim.particles.spheres;

@@ -23,6 +23,27 @@ pub struct ContactHistory {
     pub overlap: f64,
 }
 
+/// What the neighbour list keeps of a sphere pair's [`ContactHistory`] in its main array: all
+/// but the EPSD rolling torque, which the list keeps apart and only while a law uses it (32 of
+/// the 56 bytes an entry for every other law).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PairHistory {
+    pub tangential: Vec3,
+    pub overlap: f64,
+}
+
+impl ContactHistory {
+    #[inline]
+    pub fn of_pair(h: PairHistory, rolling: Vec3) -> Self {
+        ContactHistory { tangential: h.tangential, rolling, overlap: h.overlap }
+    }
+
+    #[inline]
+    pub fn pair_part(&self) -> PairHistory {
+        PairHistory { tangential: self.tangential, overlap: self.overlap }
+    }
+}
+
 /// Effective properties of one contact, from the two materials and bodies.
 #[derive(Clone, Copy, Debug)]
 pub struct PairParams {
@@ -83,7 +104,12 @@ impl MaterialPair {
     /// Whether the pair loop's lanes can compute this pair's contacts: Hertz–Mindlin with
     /// constant (or no) rolling torque and no strain energy to track.
     pub fn fits_lanes(&self) -> bool {
-        !self.breakable && (self.rolling_model == RollingModel::Cdt || self.rolling_friction == 0.0)
+        !self.breakable && !self.has_rolling_spring()
+    }
+
+    /// Whether the law keeps an elastic rolling torque from step to step (EPSD with friction).
+    pub fn has_rolling_spring(&self) -> bool {
+        self.rolling_model == RollingModel::Epsd && self.rolling_friction != 0.0
     }
 }
 

@@ -10,7 +10,7 @@ use crate::simulation::Simulation;
 
 pub const FORMAT: &str = "graindem-checkpoint";
 /// Raised whenever the stored state changes shape; older files are refused with a message.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
