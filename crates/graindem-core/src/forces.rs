@@ -1,50 +1,30 @@
 //! Contact forces of one step. Sphere pairs are added to their bodies in list order by parts
-//! of the list in parallel (`pair_forces`); sphere–wall contacts are computed in parallel,
-//! each sphere writing only its own; the gather then adds the walls per body in a fixed order.
-//! Every sum is formed in an order that does not depend on the threads: bit-identical results
-//! whatever their number.
+//! of the list in parallel, and each part computes its own spheres' wall contacts
+//! (`contact_forces`); the gather then adds the walls per body in a fixed order. Every sum is
+//! formed in an order that does not depend on the threads: bit-identical results whatever
+//! their number.
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, MaterialPair, PairHistory, PairParams};
-use crate::pair_contacts::{entry_contact, hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential, Histories, PairOut, PairState, Touching, RUN};
-use crate::geometry::{Wall, WallHit};
+use crate::contact::{MaterialPair, PairHistory};
+use crate::geometry::Wall;
+use crate::pair_contacts::{entry_contact, Histories, PairOut, PairState, Touching, RUN};
 use crate::integrate;
 use crate::math::*;
 use crate::neighbor::NeighborList;
-use crate::parallel::LoopPieces;
+use crate::parallel::{split_mut, LoopPieces};
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
-
-/// A contact of one sphere with a wall, with its history.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
-pub struct WallContact {
-    pub wall: u32,
-    pub feature: u32,
-    pub history: ContactHistory,
-    #[serde(skip)]
-    pub force: Vec3,
-    #[serde(skip)]
-    pub torque_body: Vec3,
-    /// Constant rolling torque on the body (limited per body in the gather).
-    #[serde(skip)]
-    pub rolling: Vec3,
-    #[serde(skip)]
-    pub point: Vec3,
-    /// The sphere's share of the contact's strain energy (J).
-    #[serde(skip)]
-    pub energy: f64,
-}
+use crate::wall_contacts::{sphere_walls, WallContact, WallScratch, WallStep};
 
 /// What the pair loop leaves for the gather: each body's sums of gravity and its pairs.
 #[derive(Clone, Default)]
 pub(crate) struct PairOutputs {
     bodies: Vec<BodySums>,
-    /// Per part of the loop, its touching crossing entries (see [`pair_forces`]), in list order.
+    /// Per part of the loop, its touching crossing entries (see [`contact_forces`]), in list order.
     crossing: Vec<Vec<Crossing>>,
     /// Scratch of each part.
     touching: Vec<Touching>,
+    walls: Vec<WallScratch>,
 }
 
 /// A touching pair whose partner lies in a later part of the pair loop, computed first.
@@ -86,9 +66,22 @@ impl Context<'_> {
 /// owners are lower) and walks its own entries in list order, its crossing ones among them. Every
 /// body so sees the same additions in the same order however many parts there are: the result
 /// is bit-identical whatever the number of threads.
+///
+/// Each part also computes the wall contacts of its spheres (`ws`, into `wall_contacts`): one
+/// parallel region fewer a step.
+#[allow(clippy::too_many_arguments)]
 #[inline(never)] // a phase of the step: kept apart so profiles show it
-pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &[u32], nl: &mut NeighborList, po: &mut PairOutputs) -> bool {
-    let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces.pairs);
+pub(crate) fn contact_forces(
+    ctx: &Context,
+    gravity: Vec3,
+    bodies: &Bodies,
+    body: &[u32],
+    nl: &mut NeighborList,
+    po: &mut PairOutputs,
+    ws: &WallStep,
+    wall_contacts: &mut [Vec<WallContact>],
+) -> bool {
+    let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces);
     let parts = cuts.len() - 1;
     let NeighborList { owner, partner, history, rolling, start, rstart, rslot, .. } = nl;
     let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
@@ -96,6 +89,7 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
     po.bodies.clear();
     po.bodies.extend(bodies.mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
     po.touching.resize_with(parts, Touching::default);
+    po.walls.resize_with(parts, WallScratch::default);
     po.crossing.resize_with(parts, Vec::new);
     po.crossing.iter_mut().for_each(Vec::clear); // one part has none; a last step's are stale
     let mut too_deep = false;
@@ -121,12 +115,18 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
             .reduce(|| false, |a, b| a || b);
     }
     let crossing = &po.crossing;
-    let work = (split_histories(history, rolling, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
-    too_deep |= work
+    let pairs = (split_histories(history, rolling, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
+    let walls = (split_mut(wall_contacts, &cuts), &mut po.walls);
+    too_deep |= (pairs, walls)
         .into_par_iter()
         .enumerate()
-        .map(|(p, (mut h, sums, t))| {
+        .map(|(p, ((mut h, sums, t), (wc, scratch)))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
+            let mut too_deep = false;
+            for (k, contacts) in wc.iter_mut().enumerate() {
+                let s = cuts[p] + k;
+                too_deep |= sphere_walls(ctx, ws, s, &ctx.views[s], contacts, scratch);
+            }
             // A pair seen from one of its spheres (sign 1 for the owner, −1 for the partner).
             let add = |sums: &mut [BodySums], state: PairState, out: &PairOut, sphere: u32, sign: f64| {
                 let v = &ctx.views[sphere as usize];
@@ -148,7 +148,6 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
             }
             // Then the part's own entries in list order, its crossing ones among them.
             let mut own = crossing[p].iter().peekable();
-            let mut too_deep = false;
             for lo in (0..entries.len()).step_by(RUN) {
                 let local = lo..(lo + RUN).min(entries.len());
                 let base = entries.start + lo;
@@ -172,15 +171,26 @@ pub(crate) fn pair_forces(ctx: &Context, gravity: Vec3, bodies: &Bodies, body: &
 }
 
 /// First spheres of the pair loop's parts, then the sphere count: up to `threads` parts of
-/// whole bodies, each with about an equal share of the list and at least `min_entries` of it.
-fn part_cuts(start: &[u32], body: &[u32], first: &[u32], threads: usize, min_entries: usize) -> Vec<usize> {
+/// whole bodies, as many as the list has `pieces.pairs` entries or there are `pieces.items`
+/// spheres, each with about an equal share of list entries plus spheres (a part also does its
+/// spheres' walls).
+fn part_cuts(start: &[u32], body: &[u32], first: &[u32], threads: usize, pieces: LoopPieces) -> Vec<usize> {
     let n = body.len();
     let len = start.last().map_or(0, |&e| e as usize);
-    let parts = threads.min(len / min_entries.max(1)).max(1);
+    let parts = threads.min((len / pieces.pairs.max(1)).max(n / pieces.items.max(1))).max(1);
     let mut cuts = vec![0];
     for p in 1..parts {
-        let target = len * p / parts;
-        let s = start[..n].partition_point(|&e| (e as usize) < target);
+        let target = (len + n) * p / parts;
+        // The first sphere s with as many entries and spheres before it (start[s] + s, rising).
+        let (mut s, mut hi) = (0, n);
+        while s < hi {
+            let mid = (s + hi) / 2;
+            if start[mid] as usize + mid < target {
+                s = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
         if s < n {
             let s = first[body[s] as usize] as usize;
             if s > *cuts.last().unwrap() {
@@ -190,17 +200,6 @@ fn part_cuts(start: &[u32], body: &[u32], first: &[u32], threads: usize, min_ent
     }
     cuts.push(n);
     cuts
-}
-
-/// `v` cut at the offsets `cuts` (first 0, last `v.len()`) into consecutive pieces.
-fn split_mut<'a, T>(mut v: &'a mut [T], cuts: &[usize]) -> Vec<&'a mut [T]> {
-    let mut pieces = Vec::with_capacity(cuts.len() - 1);
-    for w in cuts.windows(2) {
-        let (head, tail) = std::mem::take(&mut v).split_at_mut(w[1] - w[0]);
-        pieces.push(head);
-        v = tail;
-    }
-    pieces
 }
 
 /// The list's histories cut at the entry offsets `cuts`, as [`split_mut`] cuts one array (the
@@ -213,120 +212,8 @@ fn split_histories<'a>(pair: &'a mut [PairHistory], rolling: &'a mut [Vec3], cut
     pairs.into_iter().zip(split_mut(rolling, cuts)).map(|(pair, rolling)| Histories { pair, rolling }).collect()
 }
 
-/// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
-pub type WallMask = u64;
-
-/// Sphere–wall contacts; `near[s]` masks the walls worth testing for sphere s (moving walls are
-/// always tested). Returns true if an overlap is too deep.
-#[inline(never)] // a phase of the step: kept apart so profiles show it
-pub(crate) fn wall_forces(ctx: &Context, walls: &[Wall], time: f64, near: &[WallMask], contacts: &mut [Vec<WallContact>]) -> bool {
-    let too_deep = AtomicBool::new(false);
-    // Most spheres of a bed are out of every static wall's reach: they are skipped at once
-    // unless a wall moves (or there are more walls than the mask holds).
-    let test_all = walls.len() > 64 || walls.iter().any(|w| w.enabled && w.motion.is_moving());
-    (contacts, ctx.views, near).into_par_iter().with_min_len(ctx.pieces.items).for_each_init(
-        || (Vec::<u32>::new(), Vec::<WallHit>::new(), Vec::<WallContact>::new()),
-        |(scratch, hits, old), (contacts, v, &near)| {
-            if near == 0 && !test_all {
-                contacts.clear();
-                return;
-            }
-            // Keep last step's contacts (for their history) in a buffer reused across spheres.
-            std::mem::swap(contacts, old);
-            contacts.clear();
-            let (c, r) = (v.pos, v.radius);
-            for (wi, w) in walls.iter().enumerate() {
-                let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !w.motion.is_moving();
-                if !w.enabled || masked_out {
-                    continue;
-                }
-                hits.clear();
-                w.hits(c, r, scratch, hits);
-                for hit in hits.iter() {
-                    if hit.overlap > ctx.max_overlap * r {
-                        too_deep.store(true, Ordering::Relaxed);
-                    }
-                    let mut hist = old
-                        .iter()
-                        .find(|o| o.wall == wi as u32 && o.feature == hit.feature)
-                        .map(|o| o.history)
-                        .unwrap_or_default();
-                    let mp = ctx.pair(v.material, w.material);
-                    // Contact point halfway into the overlap, as for sphere pairs: the lever
-                    // arm of the tangential force is R − δ/2.
-                    let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
-                    let rho = sub(cp, v.centre);
-                    let m_star = 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal);
-                    let m_star_t = 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho);
-                    let p = PairParams {
-                        hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
-                        rolling_friction: mp.rolling_friction,
-                        rolling_model: mp.rolling_model,
-                        rolling_damping: mp.rolling_damping,
-                        rolling_inertia_contact: inertia_about_contact(v),
-                    };
-                    let vp = add(v.vel, cross(v.omega, rho));
-                    let vw = w.motion.point_velocity(w.motion.velocity_at(time), cp);
-                    let k = ContactKinematics {
-                        normal: hit.normal,
-                        overlap: hit.overlap,
-                        rel_vel: sub(vp, vw),
-                        rel_omega: sub(v.omega, w.motion.omega),
-                    };
-                    let f = contact_force(&k, &p, &mut hist, ctx.dt);
-                    hist.overlap = hit.overlap;
-                    let energy = if mp.breakable {
-                        let (un, ut) = strain_energy(&p, hit.overlap, &hist);
-                        mp.share * (un + mp.shear_fraction.0 * ut)
-                    } else {
-                        0.0
-                    };
-                    let lever = cross(rho, f.force);
-                    let (torque_body, rolling) =
-                        if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
-                    contacts.push(WallContact {
-                        wall: wi as u32,
-                        feature: hit.feature,
-                        history: hist,
-                        force: f.force,
-                        torque_body,
-                        rolling,
-                        point: cp,
-                        energy,
-                    });
-                }
-            }
-        },
-    );
-    too_deep.load(Ordering::Relaxed)
-}
-
-/// Walls each sphere can reach before the next list rebuild: static walls within r + skin/2 of
-/// the positions the list was built at (a removed wall is out of reach: enabling or changing a
-/// wall requests a rebuild, which recomputes the masks).
-pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) -> Vec<WallMask> {
-    (0..pos.len())
-        .into_par_iter()
-        .map_init(
-            || (Vec::<u32>::new(), Vec::<WallHit>::new()),
-            |(scratch, hits), s| {
-                let reach = radius[s] + 0.5 * skin;
-                let mut mask = 0u64;
-                for (wi, w) in walls.iter().enumerate().take(64).filter(|(_, w)| w.enabled) {
-                    hits.clear();
-                    w.hits(pos[s], reach, scratch, hits);
-                    if !hits.is_empty() {
-                        mask |= 1u64 << wi;
-                    }
-                }
-                mask
-            },
-        )
-        .collect()
-}
-
 /// Per-body sums of gravity, pairs and walls, in a fixed order: gravity and the pairs as
-/// [`pair_forces`] summed them, then the body's walls. Also each body's strain energy (J) and
+/// [`contact_forces`] summed them, then the body's walls. Also each body's strain energy (J) and
 /// the walls' loads. With `kick = Some(h)` each body then gets its half kick in the same pass
 /// (one pass over the bodies fewer a step); returns true if a body's state is then no longer
 /// finite. The constant rolling torques of all a body's contacts are limited together so they

@@ -24,27 +24,24 @@ fn kick_momenta(v: &mut Vec3, l: &mut Vec3, f: Vec3, t: Vec3, m: f64, h: f64) {
     axpy(l, h, t);
 }
 
-/// Half kick then full drift (the first half of a velocity-Verlet step) in one pass over the
-/// bodies: x += v·dt, orientation advanced. The spheres follow in the force computation's
-/// first pass ([`crate::sphere_view::refresh`]), which reads the bodies anyway.
-pub fn kick_drift(state: &mut ParticleState, h: f64, dt: f64, items: usize) {
-    let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, .. } = &mut state.bodies;
-    (pos, vel, orient, ang_mom, omega, &*inertia, &*count, &*force, &*torque, &*mass).into_par_iter().with_min_len(items).for_each(
-        |(x, v, q, l, w, i, n, f, t, m)| {
-            let isotropic = *n == 1 || (i[0] == i[1] && i[1] == i[2]);
-            if isotropic {
-                kick_body(v, l, w, *f, *t, *m, *i, *q, h);
-                *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
-            } else {
-                // The free rotation reads L only: ω is needed after it, from its body frame.
-                kick_momenta(v, l, *f, *t, *m, h);
-                let (qn, l_body) = free_rotation(*q, *i, *l, dt);
-                *q = qn;
-                *w = Bodies::omega_from_body_momentum(qn, *i, l_body);
-            }
-            axpy(x, dt, *v);
-        },
-    );
+/// Half kick then full drift of one body (the first half of a velocity-Verlet step): x += v·dt,
+/// orientation advanced. Done in the pass that moves the spheres with their bodies
+/// ([`crate::sphere_view::refresh`]), so a step reads and writes the bodies once there.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub(crate) fn kick_drift_body(x: &mut Vec3, v: &mut Vec3, q: &mut Quat, l: &mut Vec3, w: &mut Vec3, i: Vec3, n: u32, f: Vec3, t: Vec3, m: f64, h: f64, dt: f64) {
+    let isotropic = n == 1 || (i[0] == i[1] && i[1] == i[2]);
+    if isotropic {
+        kick_body(v, l, w, f, t, m, i, *q, h);
+        *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
+    } else {
+        // The free rotation reads L only: ω is needed after it, from its body frame.
+        kick_momenta(v, l, f, t, m, h);
+        let (qn, l_body) = free_rotation(*q, i, *l, dt);
+        *q = qn;
+        *w = Bodies::omega_from_body_momentum(qn, i, l_body);
+    }
+    axpy(x, dt, *v);
 }
 
 /// Sphere world positions from their bodies (after a body is moved by hand; a step does this in

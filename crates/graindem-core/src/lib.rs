@@ -19,6 +19,7 @@ pub mod shape;
 pub mod simulation;
 mod sphere_view;
 pub mod state;
+pub mod wall_contacts;
 
 pub use error::SimError;
 pub use material::{Interaction, Material, RollingModel};

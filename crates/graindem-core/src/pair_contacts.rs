@@ -40,7 +40,7 @@ impl PairState {
 }
 
 /// Contact of a sphere pair; each body's torque is formed from the force and the point when
-/// the pair is added to it ([`crate::forces::pair_forces`]).
+/// the pair is added to it ([`crate::forces::contact_forces`]).
 #[derive(Clone, Copy, Default, PartialEq, Debug)]
 pub(crate) struct PairOut {
     /// Force on the first sphere (the second gets −force).

@@ -21,3 +21,15 @@ impl Default for LoopPieces {
         LoopPieces { pairs: 16384, items: 4096 }
     }
 }
+
+/// `v` cut at the offsets `cuts` (first 0, last `v.len()`) into consecutive pieces, one for
+/// each thread's part of a loop.
+pub(crate) fn split_mut<'a, T>(mut v: &'a mut [T], cuts: &[usize]) -> Vec<&'a mut [T]> {
+    let mut pieces = Vec::with_capacity(cuts.len() - 1);
+    for w in cuts.windows(2) {
+        let (head, tail) = std::mem::take(&mut v).split_at_mut(w[1] - w[0]);
+        pieces.push(head);
+        v = tail;
+    }
+    pieces
+}

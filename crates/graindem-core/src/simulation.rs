@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::breakage::{self, progeny, rng, BreakageEvent};
 use crate::contact::MaterialPair;
-use crate::forces::{self, PairOutputs, WallContact};
+use crate::forces::{self, PairOutputs};
+use crate::wall_contacts::{self, WallContact, WallStep};
 use crate::error::{check_finite_vec, check_range, SimError};
 use crate::geometry::{Wall, WallShape};
 use crate::integrate;
@@ -54,7 +55,7 @@ pub struct Simulation {
     /// Static walls within reach of each sphere until the next list rebuild (derived from the
     /// list's reference positions, so not stored in checkpoints).
     #[serde(skip)]
-    wall_near: Vec<forces::WallMask>,
+    wall_near: Vec<wall_contacts::WallMask>,
     rebuild_requested: bool,
     /// Whether `bodies.force`/`torque` hold the forces of the current state (else computed
     /// before the first kick; computing twice would advance the tangential springs twice).
@@ -462,12 +463,11 @@ impl Simulation {
     }
 
     fn one_step(&mut self) -> Result<(), SimError> {
-        let h = 0.5 * self.dt;
-        integrate::kick_drift(&mut self.particles, h, self.dt, self.pieces.items);
+        // The bodies' first half kick and drift happen in the force computation's first pass.
         self.advance_walls();
         self.time += self.dt;
         self.step += 1;
-        if self.compute_forces(Some(h))? {
+        if self.compute_forces(Some(0.5 * self.dt))? {
             return Err(self.non_finite_error());
         }
         if self.update_breakage() && self.dt_user && self.dt > self.rayleigh_time() {
@@ -495,7 +495,7 @@ impl Simulation {
         }
         let s = &self.particles.spheres;
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, map.as_deref());
-        self.wall_near = forces::near_walls(&self.nlist.ref_pos, &s.radius, &self.walls, self.skin);
+        self.wall_near = wall_contacts::near_walls(&self.nlist.ref_pos, &s.radius, &self.walls, self.skin);
         self.rebuild_requested = false;
     }
 
@@ -522,14 +522,17 @@ impl Simulation {
         map
     }
 
-    /// Forces and torques of the current state; with `kick = Some(h)` each body also gets its
-    /// half kick in the same pass. Returns true if a body's state is no longer finite.
+    /// Forces and torques of the current state; with `kick = Some(h)` a velocity-Verlet step
+    /// around them: each body first gets its half kick and drift, and its second half kick in
+    /// the pass that gathers its forces. Returns true if a body's state is no longer finite.
     fn compute_forces(&mut self, kick: Option<f64>) -> Result<bool, SimError> {
-        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items, false);
+        let drift = kick.map(|h| sphere_view::Drift { half_kick: h, dt: self.dt });
+        let (items, skin) = (self.pieces.items, self.skin);
+        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift);
         if stale || self.rebuild_requested {
             self.rebuild_list();
             // The rebuild may have reordered the spheres, or bodies changed before it.
-            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, self.skin, self.pieces.items, true);
+            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None);
         }
         let ctx = forces::Context {
             views: &self.views,
@@ -541,9 +544,8 @@ impl Simulation {
             max_overlap: self.max_overlap_fraction,
         };
         let (b, s) = (&self.particles.bodies, &self.particles.spheres);
-        let deep_pair = forces::pair_forces(&ctx, self.gravity, b, &s.body, &mut self.nlist, &mut self.pair_out);
-        let deep_wall = forces::wall_forces(&ctx, &self.walls, self.time, &self.wall_near, &mut self.wall_contacts);
-        if deep_pair || deep_wall {
+        let ws = WallStep::new(&self.walls, self.time, &self.wall_near);
+        if forces::contact_forces(&ctx, self.gravity, b, &s.body, &mut self.nlist, &mut self.pair_out, &ws, &mut self.wall_contacts) {
             return Err(self.overlap_error());
         }
         let non_finite = forces::gather(
@@ -777,7 +779,7 @@ impl Simulation {
         self.pair_out = PairOutputs::default();
         let radius = &self.particles.spheres.radius;
         self.wall_near = if self.nlist.ref_pos.len() == radius.len() {
-            forces::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)
+            wall_contacts::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)
         } else {
             vec![u64::MAX; radius.len()]
         };

@@ -3,8 +3,10 @@
 //! twenty values from separate arrays, each behind its own bounds check.
 use rayon::prelude::*;
 
+use crate::integrate::kick_drift_body;
 use crate::math::*;
-use crate::state::ParticleState;
+use crate::parallel::split_mut;
+use crate::state::{Bodies, ParticleState};
 
 #[derive(Clone, Copy, Default)]
 #[repr(C)]
@@ -35,42 +37,72 @@ pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
     }
 }
 
-/// Moves the spheres with their bodies (world position from the body's pose), refreshes their
-/// views and says whether any sphere moved more than skin/2 from `ref_pos` (or the sphere count
-/// changed): the neighbour list is then stale. One pass, so one parallel region per step.
+/// The first half of a velocity-Verlet step ([`integrate::kick_drift_body`]) with its half
+/// kick h and step dt.
+#[derive(Clone, Copy)]
+pub(crate) struct Drift {
+    pub half_kick: f64,
+    pub dt: f64,
+}
+
+/// With `drift`, first kicks and drifts each body; then moves its spheres with it (world
+/// position from the body's pose), refreshes their views and says whether any sphere moved
+/// more than skin/2 from `ref_pos` (or the sphere count changed): the neighbour list is then
+/// stale. One pass over the bodies and their spheres, so one parallel region.
 ///
 /// With `all = false` only what moves is refreshed (positions, velocities, spins); radius,
 /// mass, inertia and material change only with the bodies themselves (added, broken, reordered),
 /// which always requests a list rebuild, and the refresh after a rebuild passes `all = true`.
 /// Views not yet sized to the spheres (a restored checkpoint) are refreshed in full anyway.
-pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool) -> bool {
-    let b = &state.bodies;
-    let s = &mut state.spheres;
-    let n = s.pos.len();
+pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool, drift: Option<Drift>) -> bool {
+    let n = state.spheres.pos.len();
     let all = all || views.len() != n;
     views.resize(n, SphereView::default());
     let count_changed = ref_pos.len() != n;
     let lim2 = 0.25 * skin * skin;
-    (&mut s.pos, &mut *views, &s.body, &s.offset, &s.radius).into_par_iter().with_min_len(items).enumerate().map(|(k, (p, v, body, offset, r))| {
-        let i = *body as usize;
-        let centre = b.pos[i];
-        *p = world_position(centre, b.orient[i], *offset);
-        if all {
-            *v = SphereView {
-                pos: *p,
-                radius: *r,
-                centre,
-                inv_mass: 1.0 / b.mass[i],
-                vel: b.vel[i],
-                inv_inertia: 1.0 / crate::forces::min3(b.inertia[i]),
-                omega: b.omega[i],
-                material: b.material[i],
-                single: b.count[i] == 1,
-            };
-        } else {
-            (v.pos, v.centre, v.vel, v.omega) = (*p, centre, b.vel[i], b.omega[i]);
-        }
-        !count_changed && norm2(sub(*p, ref_pos[k])) > lim2
-    })
-    .reduce(|| count_changed, |a, c| a || c)
+    // Parts of whole bodies (a body's spheres are consecutive, in body order), one per thread
+    // when there are enough bodies.
+    let nb = state.bodies.len();
+    let parts = rayon::current_num_threads().min(nb / items.max(1)).max(1);
+    let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, first, material, .. } = &mut state.bodies;
+    let body_cuts: Vec<usize> = (0..=parts).map(|p| nb * p / parts).collect();
+    let sphere_cuts: Vec<usize> = body_cuts.iter().map(|&b| if b < nb { first[b] as usize } else { n }).collect();
+    let s = &mut state.spheres;
+    let moving = (split_mut(pos, &body_cuts), split_mut(vel, &body_cuts), split_mut(orient, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
+    let spheres = (split_mut(&mut s.pos, &sphere_cuts), split_mut(views, &sphere_cuts));
+    (moving, spheres)
+        .into_par_iter()
+        .enumerate()
+        .map(|(p, ((x, v, q, l, w), (sphere_pos, sphere_views)))| {
+            let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
+            let mut stale = count_changed;
+            for k in 0..x.len() {
+                let i = b0 + k;
+                if let Some(d) = drift {
+                    kick_drift_body(&mut x[k], &mut v[k], &mut q[k], &mut l[k], &mut w[k], inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
+                }
+                for sk in first[i] as usize..(first[i] + count[i]) as usize {
+                    let (p, view) = (&mut sphere_pos[sk - s0], &mut sphere_views[sk - s0]);
+                    *p = world_position(x[k], q[k], s.offset[sk]);
+                    if all {
+                        *view = SphereView {
+                            pos: *p,
+                            radius: s.radius[sk],
+                            centre: x[k],
+                            inv_mass: 1.0 / mass[i],
+                            vel: v[k],
+                            inv_inertia: 1.0 / crate::forces::min3(inertia[i]),
+                            omega: w[k],
+                            material: material[i],
+                            single: count[i] == 1,
+                        };
+                    } else {
+                        (view.pos, view.centre, view.vel, view.omega) = (*p, x[k], v[k], w[k]);
+                    }
+                    stale |= !count_changed && norm2(sub(*p, ref_pos[sk])) > lim2;
+                }
+            }
+            stale
+        })
+        .reduce(|| count_changed, |a, c| a || c)
 }

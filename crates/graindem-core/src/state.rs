@@ -125,56 +125,51 @@ impl ParticleState {
 
     /// Keep the bodies listed in `order` (indices into the current arrays), in that order.
     /// Returns the map old sphere index → new sphere index (u32::MAX for a dropped body's).
-    /// Each array is allocated once at its final size (grown push by push, the reallocations
-    /// of a periodic reorder left freed blocks behind that the process kept).
+    /// The arrays are permuted one at a time, each into one allocation of its final size: a
+    /// reorder holds one array's copy beyond the state, not a second state (which set the peak
+    /// memory of a 10 000-sphere bed, measured), and leaves no freed blocks of odd sizes behind.
     pub fn reorder(&mut self, order: &[usize]) -> Vec<u32> {
-        let (ob, os) = (&self.bodies, &self.spheres);
-        let mut sphere_map = vec![u32::MAX; os.body.len()];
-        let n_spheres = order.iter().map(|&i| ob.count[i] as usize).sum();
-        let mut ns = Spheres {
-            body: Vec::with_capacity(n_spheres),
-            offset: Vec::with_capacity(n_spheres),
-            radius: Vec::with_capacity(n_spheres),
-            pos: Vec::with_capacity(n_spheres),
-        };
-        let mut first = Vec::with_capacity(order.len());
+        let Bodies { id, pos, vel, orient, ang_mom, omega, mass, inertia, material, force, torque, first, count, diameter, fracture_energy, damage, event_peak } =
+            &mut self.bodies;
+        let Spheres { body, offset, radius, pos: sphere_pos } = &mut self.spheres;
+        let mut sphere_map = vec![u32::MAX; body.len()];
+        let n_spheres = order.iter().map(|&i| count[i] as usize).sum();
+        let (mut sphere_order, mut new_body) = (Vec::with_capacity(n_spheres), Vec::with_capacity(n_spheres));
+        let mut new_first = Vec::with_capacity(order.len());
         for (new_b, &i) in order.iter().enumerate() {
-            first.push(ns.body.len() as u32);
-            let f = ob.first[i] as usize;
-            for s in f..f + ob.count[i] as usize {
-                sphere_map[s] = ns.body.len() as u32;
-                ns.body.push(new_b as u32);
-                ns.offset.push(os.offset[s]);
-                ns.radius.push(os.radius[s]);
-                ns.pos.push(os.pos[s]);
+            new_first.push(sphere_order.len() as u32);
+            let f = first[i] as usize;
+            for s in f..f + count[i] as usize {
+                sphere_map[s] = sphere_order.len() as u32;
+                sphere_order.push(s);
+                new_body.push(new_b as u32);
             }
         }
-        let nb = Bodies {
-            id: permuted(&ob.id, order),
-            pos: permuted(&ob.pos, order),
-            vel: permuted(&ob.vel, order),
-            orient: permuted(&ob.orient, order),
-            ang_mom: permuted(&ob.ang_mom, order),
-            omega: permuted(&ob.omega, order),
-            mass: permuted(&ob.mass, order),
-            inertia: permuted(&ob.inertia, order),
-            material: permuted(&ob.material, order),
-            force: permuted(&ob.force, order),
-            torque: permuted(&ob.torque, order),
-            first,
-            count: permuted(&ob.count, order),
-            diameter: permuted(&ob.diameter, order),
-            fracture_energy: permuted(&ob.fracture_energy, order),
-            damage: permuted(&ob.damage, order),
-            event_peak: permuted(&ob.event_peak, order),
-        };
-        self.bodies = nb;
-        self.spheres = ns;
+        (*body, *first) = (new_body, new_first);
+        permute(offset, &sphere_order);
+        permute(radius, &sphere_order);
+        permute(sphere_pos, &sphere_order);
+        permute(id, order);
+        permute(pos, order);
+        permute(vel, order);
+        permute(orient, order);
+        permute(ang_mom, order);
+        permute(omega, order);
+        permute(mass, order);
+        permute(inertia, order);
+        permute(material, order);
+        permute(force, order);
+        permute(torque, order);
+        permute(count, order);
+        permute(diameter, order);
+        permute(fracture_energy, order);
+        permute(damage, order);
+        permute(event_peak, order);
         sphere_map
     }
 }
 
-/// `v[order[0]], v[order[1]], ...` in one allocation.
-fn permuted<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
-    order.iter().map(|&i| v[i]).collect()
+/// `v` becomes `v[order[0]], v[order[1]], ...`, in one allocation.
+fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+    *v = order.iter().map(|&i| v[i]).collect();
 }

@@ -1,0 +1,142 @@
+//! Contacts of the spheres with the walls: which walls a sphere can reach, and one sphere's
+//! wall contacts with their histories. Each sphere writes only its own contacts, so the pair
+//! loop's parts compute those of their own spheres ([`crate::forces::contact_forces`]).
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, PairParams};
+use crate::forces::Context;
+use crate::geometry::{Wall, WallHit};
+use crate::math::*;
+use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential};
+use crate::sphere_view::SphereView;
+
+/// A contact of one sphere with a wall, with its history.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct WallContact {
+    pub wall: u32,
+    pub feature: u32,
+    pub history: ContactHistory,
+    #[serde(skip)]
+    pub force: Vec3,
+    #[serde(skip)]
+    pub torque_body: Vec3,
+    /// Constant rolling torque on the body (limited per body in the gather).
+    #[serde(skip)]
+    pub rolling: Vec3,
+    #[serde(skip)]
+    pub point: Vec3,
+    /// The sphere's share of the contact's strain energy (J).
+    #[serde(skip)]
+    pub energy: f64,
+}
+
+/// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
+pub type WallMask = u64;
+
+/// The walls of one step, and which of them each sphere needs to test.
+pub(crate) struct WallStep<'a> {
+    pub walls: &'a [Wall],
+    pub time: f64,
+    /// Per sphere (moving walls are always tested).
+    pub near: &'a [WallMask],
+    /// Most spheres of a bed are out of every static wall's reach: they are skipped at once
+    /// unless a wall moves (or there are more walls than the mask holds).
+    pub test_all: bool,
+}
+
+impl<'a> WallStep<'a> {
+    pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a [WallMask]) -> Self {
+        let test_all = walls.len() > 64 || walls.iter().any(|w| w.enabled && w.motion.is_moving());
+        WallStep { walls, time, near, test_all }
+    }
+}
+
+/// Buffers one thread reuses from sphere to sphere.
+#[derive(Clone, Default)]
+pub(crate) struct WallScratch {
+    triangles: Vec<u32>,
+    hits: Vec<WallHit>,
+    /// The sphere's contacts of the last step, read for their history.
+    old: Vec<WallContact>,
+}
+
+/// The wall contacts of sphere `s` (view `v`), replacing its last step's in `contacts`.
+/// Returns true if an overlap is too deep.
+pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereView, contacts: &mut Vec<WallContact>, scratch: &mut WallScratch) -> bool {
+    let near = ws.near[s];
+    if near == 0 && !ws.test_all {
+        contacts.clear();
+        return false;
+    }
+    let WallScratch { triangles, hits, old } = scratch;
+    std::mem::swap(contacts, old);
+    contacts.clear();
+    let mut too_deep = false;
+    let (c, r) = (v.pos, v.radius);
+    for (wi, w) in ws.walls.iter().enumerate() {
+        let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !w.motion.is_moving();
+        if !w.enabled || masked_out {
+            continue;
+        }
+        hits.clear();
+        w.hits(c, r, triangles, hits);
+        for hit in hits.iter() {
+            too_deep |= hit.overlap > ctx.max_overlap * r;
+            let mut hist = old.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
+            let mp = ctx.pair(v.material, w.material);
+            // Contact point halfway into the overlap, as for sphere pairs: the lever arm of the
+            // tangential force is R − δ/2.
+            let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
+            let rho = sub(cp, v.centre);
+            let m_star = 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal);
+            let m_star_t = 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho);
+            let p = PairParams {
+                hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
+                rolling_friction: mp.rolling_friction,
+                rolling_model: mp.rolling_model,
+                rolling_damping: mp.rolling_damping,
+                rolling_inertia_contact: inertia_about_contact(v),
+            };
+            let vp = add(v.vel, cross(v.omega, rho));
+            let vw = w.motion.point_velocity(w.motion.velocity_at(ws.time), cp);
+            let k = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
+            let f = contact_force(&k, &p, &mut hist, ctx.dt);
+            hist.overlap = hit.overlap;
+            let energy = if mp.breakable {
+                let (un, ut) = strain_energy(&p, hit.overlap, &hist);
+                mp.share * (un + mp.shear_fraction.0 * ut)
+            } else {
+                0.0
+            };
+            let lever = cross(rho, f.force);
+            let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
+            contacts.push(WallContact { wall: wi as u32, feature: hit.feature, history: hist, force: f.force, torque_body, rolling, point: cp, energy });
+        }
+    }
+    too_deep
+}
+
+/// Walls each sphere can reach before the next list rebuild: static walls within r + skin/2 of
+/// the positions the list was built at (a removed wall is out of reach: enabling or changing a
+/// wall requests a rebuild, which recomputes the masks).
+pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) -> Vec<WallMask> {
+    (0..pos.len())
+        .into_par_iter()
+        .map_init(
+            || (Vec::<u32>::new(), Vec::<WallHit>::new()),
+            |(scratch, hits), s| {
+                let reach = radius[s] + 0.5 * skin;
+                let mut mask = 0u64;
+                for (wi, w) in walls.iter().enumerate().take(64).filter(|(_, w)| w.enabled) {
+                    hits.clear();
+                    w.hits(pos[s], reach, scratch, hits);
+                    if !hits.is_empty() {
+                        mask |= 1u64 << wi;
+                    }
+                }
+                mask
+            },
+        )
+        .collect()
+}
