@@ -139,8 +139,8 @@ impl ParticleState {
         for (new_b, &i) in order.iter().enumerate() {
             new_first.push(sphere_order.len() as u32);
             let f = first[i] as usize;
-            for s in f..f + count[i] as usize {
-                sphere_map[s] = sphere_order.len() as u32;
+            for (m, s) in sphere_map[f..f + count[i] as usize].iter_mut().zip(f..) {
+                *m = sphere_order.len() as u32;
                 sphere_order.push(s);
                 new_body.push(new_b as u32);
             }

@@ -37,6 +37,10 @@ fn vec3_bytes<'py>(py: Python<'py>, v: &[Vec3]) -> PyResult<Bound<'py, PyBytes>>
     f64_bytes(py, 3 * v.len(), v.iter().flatten().copied())
 }
 
+fn slice_bytes<'py>(py: Python<'py>, v: &[f64]) -> PyResult<Bound<'py, PyBytes>> {
+    f64_bytes(py, v.len(), v.iter().copied())
+}
+
 #[pyclass(name = "Simulation", module = "graindem._core")]
 struct PySimulation {
     sim: Simulation,
@@ -365,12 +369,10 @@ impl PySimulation {
         vec3_bytes(py, &self.sim.particles.bodies.force)
     }
     fn masses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let m = &self.sim.particles.bodies.mass;
-        f64_bytes(py, m.len(), m.iter().copied())
+        slice_bytes(py, &self.sim.particles.bodies.mass)
     }
     fn diameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let d = &self.sim.particles.bodies.diameter;
-        f64_bytes(py, d.len(), d.iter().copied())
+        slice_bytes(py, &self.sim.particles.bodies.diameter)
     }
     fn principal_inertia<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         vec3_bytes(py, &self.sim.particles.bodies.inertia)
@@ -379,8 +381,7 @@ impl PySimulation {
         vec3_bytes(py, &self.sim.particles.spheres.pos)
     }
     fn sphere_radii<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let r = &self.sim.particles.spheres.radius;
-        f64_bytes(py, r.len(), r.iter().copied())
+        slice_bytes(py, &self.sim.particles.spheres.radius)
     }
     fn sphere_bodies(&self) -> Vec<u64> {
         let s = &self.sim.particles.spheres;
