@@ -22,7 +22,7 @@ pub(crate) struct PairOutputs {
     bodies: Vec<BodySums>,
     /// Per part of the loop, its touching crossing entries (see [`contact_forces`]), in list order.
     crossing: Vec<Vec<Crossing>>,
-    /// Scratch of each part.
+    /// Scratch of each part, for its pairs and its spheres' walls.
     touching: Vec<Touching>,
     walls: Vec<WallScratch>,
 }
@@ -46,6 +46,9 @@ pub(crate) struct Context<'a> {
     pub pieces: LoopPieces,
     /// Overlap, as a fraction of the smaller radius, above which the run stops.
     pub max_overlap: f64,
+    pub gravity: Vec3,
+    /// The bodies' second half kick h, once their forces are known (none outside a step).
+    pub kick: Option<f64>,
 }
 
 impl Context<'_> {
@@ -67,27 +70,32 @@ impl Context<'_> {
 /// body so sees the same additions in the same order however many parts there are: the result
 /// is bit-identical whatever the number of threads.
 ///
-/// Each part also computes the wall contacts of its spheres (`ws`, into `wall_contacts`): one
-/// parallel region fewer a step.
+/// Each part also computes the wall contacts of its spheres first (`ws`, into `wall_contacts`)
+/// and, its bodies' sums then being complete, finishes its bodies ([`BodySums::total`]: their
+/// force, torque and strain energy (J, into `absorbed`), and with `ctx.kick` their second half
+/// kick): the whole contact computation of a step in one parallel region. Returns whether an
+/// overlap is too deep and whether a body's state is no longer finite.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn contact_forces(
     ctx: &Context,
-    gravity: Vec3,
-    bodies: &Bodies,
+    bodies: &mut Bodies,
+    absorbed: &mut Vec<f64>,
     body: &[u32],
     nl: &mut NeighborList,
     po: &mut PairOutputs,
     ws: &WallStep,
     wall_contacts: &mut [Vec<WallContact>],
-) -> bool {
+) -> (bool, bool) {
     let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces);
     let parts = cuts.len() - 1;
     let NeighborList { owner, partner, history, rolling, start, rstart, rslot, .. } = nl;
     let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
+    absorbed.resize(bodies.len(), 0.0);
+    let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
     po.bodies.clear();
-    po.bodies.extend(bodies.mass.iter().map(|&m| BodySums::with_weight(gravity, m)));
+    po.bodies.extend(mass.iter().map(|&m| BodySums::with_weight(ctx.gravity, m)));
     po.touching.resize_with(parts, Touching::default);
     po.walls.resize_with(parts, WallScratch::default);
     po.crossing.resize_with(parts, Vec::new);
@@ -117,10 +125,12 @@ pub(crate) fn contact_forces(
     let crossing = &po.crossing;
     let pairs = (split_histories(history, rolling, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
     let walls = (split_mut(wall_contacts, &cuts), &mut po.walls);
-    too_deep |= (pairs, walls)
+    let (f, t, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(absorbed, &body_cuts));
+    let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
+    let (deep, non_finite) = (pairs, walls, (f, t, u), (v, l, w))
         .into_par_iter()
         .enumerate()
-        .map(|(p, ((mut h, sums, t), (wc, scratch)))| {
+        .map(|(p, ((mut h, sums, t), (wc, scratch), (force, torque, absorbed), (vel, ang_mom, omega)))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             let mut too_deep = false;
             for (k, contacts) in wc.iter_mut().enumerate() {
@@ -136,7 +146,7 @@ pub(crate) fn contact_forces(
             // slots are one ascending run, so those are its first slots.
             if p > 0 {
                 for bi in b0..body_cuts[p + 1] {
-                    let spheres = bodies.first[bi] as usize..(bodies.first[bi] + bodies.count[bi]) as usize;
+                    let spheres = first[bi] as usize..(first[bi] + count[bi]) as usize;
                     let slots = &rslot[rstart[spheres.start] as usize..rstart[spheres.end] as usize];
                     for &k in slots.iter().take_while(|&&k| (k as usize) < entries.start) {
                         let from = &crossing[entry_cuts.partition_point(|&c| c <= k as usize) - 1];
@@ -164,10 +174,22 @@ pub(crate) fn contact_forces(
             for c in own {
                 add(sums, c.state, &c.out, owner[c.entry as usize], 1.0);
             }
-            too_deep
+            // The part's bodies now have all their pairs: finish them.
+            let mut non_finite = false;
+            for (k, sum) in sums.iter().enumerate() {
+                let bi = b0 + k;
+                let spheres = first[bi] as usize - cuts[p]..(first[bi] + count[bi]) as usize - cuts[p];
+                let (fs, ts, us) = sum.total(&wc[spheres], inertia[bi], omega[k], ctx.dt);
+                (force[k], torque[k], absorbed[k]) = (fs, ts, us);
+                if let Some(h) = ctx.kick {
+                    integrate::kick_body(&mut vel[k], &mut ang_mom[k], &mut omega[k], fs, ts, mass[bi], inertia[bi], orient[bi], h);
+                    non_finite |= !(is_finite(pos[bi]) && is_finite(vel[k]) && is_finite(omega[k]));
+                }
+            }
+            (too_deep, non_finite)
         })
-        .reduce(|| false, |a, b| a || b);
-    too_deep
+        .reduce(|| (false, false), |a, b| (a.0 || b.0, a.1 || b.1));
+    (too_deep || deep, non_finite)
 }
 
 /// First spheres of the pair loop's parts, then the sphere count: up to `threads` parts of
@@ -212,59 +234,8 @@ fn split_histories<'a>(pair: &'a mut [PairHistory], rolling: &'a mut [Vec3], cut
     pairs.into_iter().zip(split_mut(rolling, cuts)).map(|(pair, rolling)| Histories { pair, rolling }).collect()
 }
 
-/// Per-body sums of gravity, pairs and walls, in a fixed order: gravity and the pairs as
-/// [`contact_forces`] summed them, then the body's walls. Also each body's strain energy (J) and
-/// the walls' loads. With `kick = Some(h)` each body then gets its half kick in the same pass
-/// (one pass over the bodies fewer a step); returns true if a body's state is then no longer
-/// finite. The constant rolling torques of all a body's contacts are limited together so they
-/// cannot reverse its spin within the step (each alone may, and with several contacts the
-/// overshoots compound into a growing oscillation).
-#[allow(clippy::too_many_arguments)]
-#[inline(never)] // a phase of the step: kept apart so profiles show it
-pub(crate) fn gather(
-    dt: f64,
-    kick: Option<f64>,
-    items: usize,
-    po: &PairOutputs,
-    wc: &[Vec<WallContact>],
-    b: &mut Bodies,
-    absorbed: &mut Vec<f64>,
-    walls: &mut [Wall],
-) -> bool {
-    absorbed.resize(b.len(), 0.0);
-    let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = b;
-    let bodies = (force, torque, absorbed, &*mass, &*pos, &*first, &*count, &*inertia, omega, vel, ang_mom, &*orient);
-    let non_finite = bodies.into_par_iter().with_min_len(items).enumerate().map(
-        |(bi, (f, t, u, m, x, first, count, inertia, omega, v, l, q))| {
-            let spheres = *first as usize..(*first + *count) as usize;
-            let mut sum = po.bodies[bi];
-            for s in spheres {
-                for c in &wc[s] {
-                    sum.force = add(sum.force, c.force);
-                    sum.torque = add(sum.torque, c.torque_body);
-                    sum.rolling = add(sum.rolling, c.rolling);
-                    sum.energy += c.energy;
-                }
-            }
-            let BodySums { force: fs, torque: mut ts, rolling: roll, energy: us } = sum;
-            let roll_mag = norm(roll);
-            if roll_mag > 0.0 {
-                let brake = min3(*inertia) * norm(*omega) / dt;
-                ts = add(ts, scale(roll, roll_mag.min(brake) / roll_mag));
-            }
-            *f = fs;
-            *t = ts;
-            *u = us;
-            match kick {
-                Some(h) => {
-                    integrate::kick_body(v, l, omega, fs, ts, *m, *inertia, *q, h);
-                    !(is_finite(*x) && is_finite(*v) && is_finite(*omega))
-                }
-                None => false,
-            }
-        },
-    )
-    .reduce(|| false, |a, c| a || c);
+/// The walls' loads: the reaction of each wall contact, added in sphere order.
+pub(crate) fn wall_loads(walls: &mut [Wall], wc: &[Vec<WallContact>]) {
     for w in walls.iter_mut() {
         w.force = ZERO;
         w.torque = ZERO;
@@ -277,10 +248,10 @@ pub(crate) fn gather(
             w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
         }
     }
-    non_finite
 }
 
-/// What the gather adds up for one body.
+/// What the contact pass adds up for one body, in a fixed order: gravity, the pairs as
+/// [`contact_forces`] meets them, then the body's walls ([`BodySums::total`]).
 #[derive(Clone, Copy)]
 pub(crate) struct BodySums {
     force: Vec3,
@@ -295,6 +266,29 @@ impl BodySums {
     #[inline]
     fn with_weight(gravity: Vec3, mass: f64) -> Self {
         BodySums { force: scale(gravity, mass), torque: ZERO, rolling: ZERO, energy: 0.0 }
+    }
+
+    /// Force, torque and strain energy of the body with its spheres' wall contacts `walls`
+    /// added. The constant rolling torques of all a body's contacts are limited together so
+    /// they cannot reverse its spin (`omega`, smallest principal moment of `inertia`) within
+    /// the step dt (each alone may, and with several contacts the overshoots compound into a
+    /// growing oscillation).
+    #[inline]
+    fn total(&self, walls: &[Vec<WallContact>], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3, f64) {
+        let mut sum = *self;
+        for c in walls.iter().flatten() {
+            sum.force = add(sum.force, c.force);
+            sum.torque = add(sum.torque, c.torque_body);
+            sum.rolling = add(sum.rolling, c.rolling);
+            sum.energy += c.energy;
+        }
+        let BodySums { force, mut torque, rolling, energy } = sum;
+        let roll_mag = norm(rolling);
+        if roll_mag > 0.0 {
+            let brake = min3(inertia) * norm(omega) / dt;
+            torque = add(torque, scale(rolling, roll_mag.min(brake) / roll_mag));
+        }
+        (force, torque, energy)
     }
 
     /// A pair-list entry, seen from its first sphere (side = 1) or its second (−1; the force and

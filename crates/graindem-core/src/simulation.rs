@@ -542,22 +542,17 @@ impl Simulation {
             dt: self.dt,
             pieces: self.pieces,
             max_overlap: self.max_overlap_fraction,
+            gravity: self.gravity,
+            kick,
         };
-        let (b, s) = (&self.particles.bodies, &self.particles.spheres);
+        let (b, s) = (&mut self.particles.bodies, &self.particles.spheres);
         let ws = WallStep::new(&self.walls, self.time, &self.wall_near);
-        if forces::contact_forces(&ctx, self.gravity, b, &s.body, &mut self.nlist, &mut self.pair_out, &ws, &mut self.wall_contacts) {
+        let (too_deep, non_finite) =
+            forces::contact_forces(&ctx, b, &mut self.absorbed, &s.body, &mut self.nlist, &mut self.pair_out, &ws, &mut self.wall_contacts);
+        if too_deep {
             return Err(self.overlap_error());
         }
-        let non_finite = forces::gather(
-            self.dt,
-            kick,
-            self.pieces.items,
-            &self.pair_out,
-            &self.wall_contacts,
-            &mut self.particles.bodies,
-            &mut self.absorbed,
-            &mut self.walls,
-        );
+        forces::wall_loads(&mut self.walls, &self.wall_contacts);
         Ok(non_finite)
     }
 
