@@ -1,8 +1,8 @@
 //! Contact forces of one step. Sphere pairs are added to their bodies in list order by parts
-//! of the list in parallel, and each part computes its own spheres' wall contacts
-//! (`contact_forces`); the gather then adds the walls per body in a fixed order. Every sum is
-//! formed in an order that does not depend on the threads: bit-identical results whatever
-//! their number.
+//! of the list in parallel; each part also computes its own spheres' wall contacts and then
+//! finishes its bodies (walls added in a fixed order, second half kick): `contact_forces`.
+//! Every sum is formed in an order that does not depend on the threads: bit-identical results
+//! whatever their number.
 use rayon::prelude::*;
 
 use crate::contact::{MaterialPair, PairHistory};
@@ -16,7 +16,8 @@ use crate::sphere_view::SphereView;
 use crate::state::Bodies;
 use crate::wall_contacts::{sphere_walls, WallContact, WallScratch, WallStep};
 
-/// What the pair loop leaves for the gather: each body's sums of gravity and its pairs.
+/// The contact pass's per-body sums and the scratch of its parts, kept from step to step for
+/// their capacity.
 #[derive(Clone, Default)]
 pub(crate) struct PairOutputs {
     bodies: Vec<BodySums>,

@@ -8,8 +8,8 @@ use crate::math::*;
 use crate::state::{Bodies, ParticleState};
 
 /// Half kick of one body: v += F/m·h, L += τ·h, and ω from the new L. The second half kick of a
-/// step is applied in the force gather ([`crate::forces::gather`]), which holds each body's new
-/// force and torque: one pass over the bodies fewer a step.
+/// step is applied where each body's new force and torque are summed
+/// ([`crate::forces::contact_forces`]): one pass over the bodies fewer a step.
 #[allow(clippy::too_many_arguments)]
 #[inline]
 pub(crate) fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64, i: Vec3, q: Quat, h: f64) {

@@ -1,9 +1,9 @@
 //! The simulation: materials, particles, walls and the step loop.
 //!
 //! One step is velocity Verlet: half kick, drift (walls move too), neighbour-list check, forces,
-//! half kick. Forces are computed per pair slot and per sphere–wall contact in parallel, each
-//! writing only its own slot, then gathered per body in a fixed order, so results are
-//! bit-identical whatever the number of threads.
+//! half kick, in two parallel passes over parts of whole bodies (see [`crate::sphere_view::refresh`]
+//! and [`crate::forces::contact_forces`]). Every body's forces are summed in a fixed order, so
+//! results are bit-identical whatever the number of threads.
 use serde::{Deserialize, Serialize};
 
 use crate::breakage::{self, progeny, rng, BreakageEvent};
@@ -524,7 +524,7 @@ impl Simulation {
 
     /// Forces and torques of the current state; with `kick = Some(h)` a velocity-Verlet step
     /// around them: each body first gets its half kick and drift, and its second half kick in
-    /// the pass that gathers its forces. Returns true if a body's state is no longer finite.
+    /// the pass that sums its forces. Returns true if a body's state is no longer finite.
     fn compute_forces(&mut self, kick: Option<f64>) -> Result<bool, SimError> {
         let drift = kick.map(|h| sphere_view::Drift { half_kick: h, dt: self.dt });
         let (items, skin) = (self.pieces.items, self.skin);

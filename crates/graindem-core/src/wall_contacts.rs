@@ -21,7 +21,7 @@ pub struct WallContact {
     pub force: Vec3,
     #[serde(skip)]
     pub torque_body: Vec3,
-    /// Constant rolling torque on the body (limited per body in the gather).
+    /// Constant rolling torque on the body (limited per body with its others, [`crate::forces`]).
     #[serde(skip)]
     pub rolling: Vec3,
     #[serde(skip)]
