@@ -95,8 +95,8 @@ pub(crate) fn contact_forces(
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     absorbed.resize(bodies.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
-    po.bodies.clear();
-    po.bodies.extend(mass.iter().map(|&m| BodySums::with_weight(ctx.gravity, m)));
+    // Each part starts its bodies' sums (with their weight) itself: no serial pass over them.
+    po.bodies.resize(mass.len(), BodySums::with_weight(ctx.gravity, 0.0));
     po.touching.resize_with(parts, Touching::default);
     po.walls.resize_with(parts, WallScratch::default);
     po.crossing.resize_with(parts, Vec::new);
@@ -133,6 +133,9 @@ pub(crate) fn contact_forces(
         .enumerate()
         .map(|(p, ((mut h, sums, t), (wc, scratch), (force, torque, absorbed), (vel, ang_mom, omega)))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
+            for (k, sum) in sums.iter_mut().enumerate() {
+                *sum = BodySums::with_weight(ctx.gravity, mass[b0 + k]);
+            }
             let mut too_deep = false;
             for (k, contacts) in wc.iter_mut().enumerate() {
                 let s = cuts[p] + k;
