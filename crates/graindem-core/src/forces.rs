@@ -6,7 +6,6 @@
 use rayon::prelude::*;
 
 use crate::contact::{MaterialPair, PairHistory};
-use crate::geometry::Wall;
 use crate::pair_contacts::{entry_contact, Histories, PairOut, PairState, Touching, RUN};
 use crate::integrate;
 use crate::math::*;
@@ -19,7 +18,7 @@ use crate::wall_contacts::{sphere_walls, WallContact, WallScratch, WallStep};
 /// The contact pass's per-body sums and the scratch of its parts, kept from step to step for
 /// their capacity.
 #[derive(Clone, Default)]
-pub(crate) struct PairOutputs {
+pub(crate) struct ContactScratch {
     bodies: Vec<BodySums>,
     /// Per part of the loop, its touching crossing entries (see [`contact_forces`]), in list order.
     crossing: Vec<Vec<Crossing>>,
@@ -61,7 +60,7 @@ impl Context<'_> {
 
 /// Sphere–sphere contacts of the Verlet list, each added straight to its two bodies' sums
 /// (which start with the body's weight), in list order; no per-pair records are stored except
-/// for the few pairs that cross between parts. Returns true if an overlap is too deep.
+/// for the few pairs that cross between parts.
 ///
 /// Threads share the loop as parts: runs of whole bodies with about equal shares of the list.
 /// An entry whose partner lies in a later part (a crossing entry) is computed first, all parts
@@ -84,7 +83,7 @@ pub(crate) fn contact_forces(
     absorbed: &mut Vec<f64>,
     body: &[u32],
     nl: &mut NeighborList,
-    po: &mut PairOutputs,
+    sc: &mut ContactScratch,
     ws: &WallStep,
     wall_contacts: &mut [Vec<WallContact>],
 ) -> (bool, bool) {
@@ -96,14 +95,14 @@ pub(crate) fn contact_forces(
     absorbed.resize(bodies.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
     // Each part starts its bodies' sums (with their weight) itself: no serial pass over them.
-    po.bodies.resize(mass.len(), BodySums::with_weight(ctx.gravity, 0.0));
-    po.touching.resize_with(parts, Touching::default);
-    po.walls.resize_with(parts, WallScratch::default);
-    po.crossing.resize_with(parts, Vec::new);
-    po.crossing.iter_mut().for_each(Vec::clear); // one part has none; a last step's are stale
+    sc.bodies.resize(mass.len(), BodySums::with_weight(ctx.gravity, 0.0));
+    sc.touching.resize_with(parts, Touching::default);
+    sc.walls.resize_with(parts, WallScratch::default);
+    sc.crossing.resize_with(parts, Vec::new);
+    sc.crossing.iter_mut().for_each(Vec::clear); // one part has none; a last step's are stale
     let mut too_deep = false;
     if parts > 1 {
-        too_deep |= (split_histories(history, rolling, &entry_cuts), &mut po.crossing)
+        too_deep |= (split_histories(history, rolling, &entry_cuts), &mut sc.crossing)
             .into_par_iter()
             .enumerate()
             .map(|(p, (mut h, crossing))| {
@@ -123,9 +122,9 @@ pub(crate) fn contact_forces(
             })
             .reduce(|| false, |a, b| a || b);
     }
-    let crossing = &po.crossing;
-    let pairs = (split_histories(history, rolling, &entry_cuts), split_mut(&mut po.bodies, &body_cuts), &mut po.touching);
-    let walls = (split_mut(wall_contacts, &cuts), &mut po.walls);
+    let crossing = &sc.crossing;
+    let pairs = (split_histories(history, rolling, &entry_cuts), split_mut(&mut sc.bodies, &body_cuts), &mut sc.touching);
+    let walls = (split_mut(wall_contacts, &cuts), &mut sc.walls);
     let (f, t, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(absorbed, &body_cuts));
     let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
     let (deep, non_finite) = (pairs, walls, (f, t, u), (v, l, w))
@@ -236,22 +235,6 @@ fn split_histories<'a>(pair: &'a mut [PairHistory], rolling: &'a mut [Vec3], cut
         return pairs.into_iter().map(|pair| Histories { pair, rolling: &mut [] }).collect();
     }
     pairs.into_iter().zip(split_mut(rolling, cuts)).map(|(pair, rolling)| Histories { pair, rolling }).collect()
-}
-
-/// The walls' loads: the reaction of each wall contact, added in sphere order.
-pub(crate) fn wall_loads(walls: &mut [Wall], wc: &[Vec<WallContact>]) {
-    for w in walls.iter_mut() {
-        w.force = ZERO;
-        w.torque = ZERO;
-    }
-    for contacts in wc {
-        for c in contacts {
-            let w = &mut walls[c.wall as usize];
-            let on_wall = scale(c.force, -1.0);
-            w.force = add(w.force, on_wall);
-            w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
-        }
-    }
 }
 
 /// What the contact pass adds up for one body, in a fixed order: gravity, the pairs as

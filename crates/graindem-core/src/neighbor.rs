@@ -19,7 +19,8 @@ pub struct NeighborList {
     /// Each entry's EPSD rolling torque ([`ContactHistory::rolling`]) while `keep_rolling`
     /// (a pair law has a rolling spring); empty otherwise.
     pub rolling: Vec<Vec3>,
-    pub keep_rolling: bool,
+    /// Set through [`NeighborList::set_keep_rolling`], which sizes `rolling` with it.
+    keep_rolling: bool,
     /// For each sphere j, the pair slots whose partner is j (the pair loop's parts find the
     /// crossing pairs of earlier parts through them); the spheres of one body (consecutive, the
     /// same `body`) share one ascending run `rstart[first]..rstart[first + count]`, so a body's

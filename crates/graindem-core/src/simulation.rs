@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::breakage::{self, progeny, rng, BreakageEvent};
 use crate::contact::MaterialPair;
-use crate::forces::{self, PairOutputs};
+use crate::forces::{self, ContactScratch};
 use crate::wall_contacts::{self, WallContact, WallStep};
 use crate::error::{check_finite_vec, check_range, SimError};
 use crate::geometry::{Wall, WallShape};
@@ -69,7 +69,7 @@ pub struct Simulation {
     /// ParaView frames written during `run`, if enabled.
     pub vtk: Option<VtkOutput>,
     #[serde(skip)]
-    pair_out: PairOutputs,
+    contact_scratch: ContactScratch,
     /// What the contacts read of each sphere, refreshed every step.
     #[serde(skip)]
     views: Vec<SphereView>,
@@ -106,7 +106,7 @@ impl Simulation {
             breakage_log: Vec::new(),
             fines_mass: 0.0,
             vtk: None,
-            pair_out: PairOutputs::default(),
+            contact_scratch: ContactScratch::default(),
             views: Vec::new(),
             pair_table: Vec::new(),
             absorbed: Vec::new(),
@@ -548,11 +548,11 @@ impl Simulation {
         let (b, s) = (&mut self.particles.bodies, &self.particles.spheres);
         let ws = WallStep::new(&self.walls, self.time, &self.wall_near);
         let (too_deep, non_finite) =
-            forces::contact_forces(&ctx, b, &mut self.absorbed, &s.body, &mut self.nlist, &mut self.pair_out, &ws, &mut self.wall_contacts);
+            forces::contact_forces(&ctx, b, &mut self.absorbed, &s.body, &mut self.nlist, &mut self.contact_scratch, &ws, &mut self.wall_contacts);
         if too_deep {
             return Err(self.overlap_error());
         }
-        forces::wall_loads(&mut self.walls, &self.wall_contacts);
+        wall_contacts::wall_loads(&mut self.walls, &self.wall_contacts);
         Ok(non_finite)
     }
 
@@ -771,7 +771,7 @@ impl Simulation {
         self.nlist.sort_body_runs(&self.particles.spheres.body);
         self.pair_table.clear();
         self.prepare_pair_table();
-        self.pair_out = PairOutputs::default();
+        self.contact_scratch = ContactScratch::default();
         let radius = &self.particles.spheres.radius;
         self.wall_near = if self.nlist.ref_pos.len() == radius.len() {
             wall_contacts::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)

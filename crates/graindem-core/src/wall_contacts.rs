@@ -1,6 +1,7 @@
-//! Contacts of the spheres with the walls: which walls a sphere can reach, and one sphere's
-//! wall contacts with their histories. Each sphere writes only its own contacts, so the pair
-//! loop's parts compute those of their own spheres ([`crate::forces::contact_forces`]).
+//! Contacts of the spheres with the walls: which walls a sphere can reach, one sphere's wall
+//! contacts with their histories, and the loads they put on the walls. Each sphere writes only
+//! its own contacts, so the pair loop's parts compute those of their own spheres
+//! ([`crate::forces::contact_forces`]).
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -115,6 +116,22 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
         }
     }
     too_deep
+}
+
+/// The walls' loads: the reaction of each wall contact, added in sphere order.
+pub(crate) fn wall_loads(walls: &mut [Wall], wc: &[Vec<WallContact>]) {
+    for w in walls.iter_mut() {
+        w.force = ZERO;
+        w.torque = ZERO;
+    }
+    for contacts in wc {
+        for c in contacts {
+            let w = &mut walls[c.wall as usize];
+            let on_wall = scale(c.force, -1.0);
+            w.force = add(w.force, on_wall);
+            w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
+        }
+    }
 }
 
 /// Walls each sphere can reach before the next list rebuild: static walls within r + skin/2 of

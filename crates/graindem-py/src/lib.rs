@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use graindem_core::breakage::TavaresParams;
 use graindem_core::geometry::{BoxInside, Cylinder, Plane, TriMesh, Velocity, WallShape};
 use graindem_core::io::{checkpoint, vtk::VtkOutput};
-use graindem_core::math::{normalized, Vec3};
+use graindem_core::math::normalized;
 use graindem_core::shape::{union_mass_properties, DEFAULT_RESOLUTION};
 use graindem_core::{Interaction, Material, RollingModel, SimError, Simulation};
 
@@ -33,8 +33,9 @@ fn f64_bytes<'py>(py: Python<'py>, len: usize, values: impl Iterator<Item = f64>
     })
 }
 
-fn vec3_bytes<'py>(py: Python<'py>, v: &[Vec3]) -> PyResult<Bound<'py, PyBytes>> {
-    f64_bytes(py, 3 * v.len(), v.iter().flatten().copied())
+/// Rows of N values (vectors, quaternions), flat.
+fn rows_bytes<'py, const N: usize>(py: Python<'py>, v: &[[f64; N]]) -> PyResult<Bound<'py, PyBytes>> {
+    f64_bytes(py, N * v.len(), v.iter().flatten().copied())
 }
 
 fn slice_bytes<'py>(py: Python<'py>, v: &[f64]) -> PyResult<Bound<'py, PyBytes>> {
@@ -350,23 +351,22 @@ impl PySimulation {
         self.sim.particles.bodies.id.clone()
     }
     fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        vec3_bytes(py, &self.sim.particles.bodies.pos)
+        rows_bytes(py, &self.sim.particles.bodies.pos)
     }
     fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        vec3_bytes(py, &self.sim.particles.bodies.vel)
+        rows_bytes(py, &self.sim.particles.bodies.vel)
     }
     fn angular_velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        vec3_bytes(py, &self.sim.particles.bodies.omega)
+        rows_bytes(py, &self.sim.particles.bodies.omega)
     }
     fn angular_momenta<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        vec3_bytes(py, &self.sim.particles.bodies.ang_mom)
+        rows_bytes(py, &self.sim.particles.bodies.ang_mom)
     }
     fn orientations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let q = &self.sim.particles.bodies.orient;
-        f64_bytes(py, 4 * q.len(), q.iter().flatten().copied())
+        rows_bytes(py, &self.sim.particles.bodies.orient)
     }
     fn forces<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        vec3_bytes(py, &self.sim.particles.bodies.force)
+        rows_bytes(py, &self.sim.particles.bodies.force)
     }
     fn masses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         slice_bytes(py, &self.sim.particles.bodies.mass)
@@ -375,10 +375,10 @@ impl PySimulation {
         slice_bytes(py, &self.sim.particles.bodies.diameter)
     }
     fn principal_inertia<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        vec3_bytes(py, &self.sim.particles.bodies.inertia)
+        rows_bytes(py, &self.sim.particles.bodies.inertia)
     }
     fn sphere_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        vec3_bytes(py, &self.sim.particles.spheres.pos)
+        rows_bytes(py, &self.sim.particles.spheres.pos)
     }
     fn sphere_radii<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         slice_bytes(py, &self.sim.particles.spheres.radius)
