@@ -15,11 +15,13 @@ use crate::sphere_view::SphereView;
 use crate::state::Bodies;
 use crate::wall_contacts::{sphere_walls, WallContact, WallScratch, WallStep};
 
-/// The contact pass's per-body sums and the scratch of its parts, kept from step to step for
-/// their capacity.
+/// The contact pass's per-body constant rolling torques and the scratch of its parts, kept
+/// from step to step for their capacity.
 #[derive(Clone, Default)]
 pub(crate) struct ContactScratch {
-    bodies: Vec<BodySums>,
+    /// Each body's constant rolling torques, summed apart from its other torques (see
+    /// [`PartSums::finish`]).
+    rolling: Vec<Vec3>,
     /// Per part of the loop, its touching crossing entries (see [`contact_forces`]), in list order.
     crossing: Vec<Vec<Crossing>>,
     /// Scratch of each part, for its pairs and its spheres' walls.
@@ -58,9 +60,9 @@ impl Context<'_> {
     }
 }
 
-/// Sphere–sphere contacts of the Verlet list, each added straight to its two bodies' sums
-/// (which start with the body's weight), in list order; no per-pair records are stored except
-/// for the few pairs that cross between parts.
+/// Sphere–sphere contacts of the Verlet list, each added straight to its two bodies' force,
+/// torque and strain energy (which start with the body's weight), in list order; no per-pair
+/// records are stored except for the few pairs that cross between parts.
 ///
 /// Threads share the loop as parts: runs of whole bodies with about equal shares of the list.
 /// An entry whose partner lies in a later part (a crossing entry) is computed first, all parts
@@ -71,9 +73,9 @@ impl Context<'_> {
 /// is bit-identical whatever the number of threads.
 ///
 /// Each part also computes the wall contacts of its spheres first (`ws`, into `wall_contacts`)
-/// and, its bodies' sums then being complete, finishes its bodies ([`BodySums::total`]: their
-/// force, torque and strain energy (J, into `absorbed`), and with `ctx.kick` their second half
-/// kick): the whole contact computation of a step in one parallel region. Returns whether an
+/// and, its bodies' sums then being complete, finishes its bodies ([`PartSums::finish`]: walls
+/// added to their force, torque and strain energy (J, into `absorbed`), and with `ctx.kick`
+/// their second half kick): the whole contact computation of a step in one parallel region. Returns whether an
 /// overlap is too deep and whether a body's state is no longer finite.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // a phase of the step: kept apart so profiles show it
@@ -95,7 +97,7 @@ pub(crate) fn contact_forces(
     absorbed.resize(bodies.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
     // Each part starts its bodies' sums (with their weight) itself: no serial pass over them.
-    sc.bodies.resize(mass.len(), BodySums::with_weight(ctx.gravity, 0.0));
+    sc.rolling.resize(mass.len(), ZERO);
     sc.touching.resize_with(parts, Touching::default);
     sc.walls.resize_with(parts, WallScratch::default);
     sc.crossing.resize_with(parts, Vec::new);
@@ -123,28 +125,24 @@ pub(crate) fn contact_forces(
             .reduce(|| false, |a, b| a || b);
     }
     let crossing = &sc.crossing;
-    let pairs = (split_histories(history, rolling, &entry_cuts), split_mut(&mut sc.bodies, &body_cuts), &mut sc.touching);
+    let pairs = (split_histories(history, rolling, &entry_cuts), &mut sc.touching);
     let walls = (split_mut(wall_contacts, &cuts), &mut sc.walls);
-    let (f, t, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(absorbed, &body_cuts));
+    let (f, t, r, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(&mut sc.rolling, &body_cuts), split_mut(absorbed, &body_cuts));
     let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
-    let (deep, non_finite) = (pairs, walls, (f, t, u), (v, l, w))
+    let (deep, non_finite) = (pairs, walls, (f, t, r, u), (v, l, w))
         .into_par_iter()
         .enumerate()
-        .map(|(p, ((mut h, sums, t), (wc, scratch), (force, torque, absorbed), (vel, ang_mom, omega)))| {
+        .map(|(p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega)))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
-            for (k, sum) in sums.iter_mut().enumerate() {
-                *sum = BodySums::with_weight(ctx.gravity, mass[b0 + k]);
+            let mut sums = PartSums { force, torque, rolling, energy, b0, views: ctx.views, body };
+            for k in 0..sums.force.len() {
+                sums.start(k, ctx.gravity, mass[b0 + k]);
             }
             let mut too_deep = false;
             for (k, contacts) in wc.iter_mut().enumerate() {
                 let s = cuts[p] + k;
                 too_deep |= sphere_walls(ctx, ws, s, &ctx.views[s], contacts, scratch);
             }
-            // A pair seen from one of its spheres (sign 1 for the owner, −1 for the partner).
-            let add = |sums: &mut [BodySums], state: PairState, out: &PairOut, sphere: u32, sign: f64| {
-                let v = &ctx.views[sphere as usize];
-                sums[body[sphere as usize] as usize - b0].add_pair(state, out, v.centre, v.radius, sign);
-            };
             // Crossing entries of earlier parts that name this part's bodies: a body's partner
             // slots are one ascending run, so those are its first slots.
             if p > 0 {
@@ -154,7 +152,7 @@ pub(crate) fn contact_forces(
                     for &k in slots.iter().take_while(|&&k| (k as usize) < entries.start) {
                         let from = &crossing[entry_cuts.partition_point(|&c| c <= k as usize) - 1];
                         if let Ok(x) = from.binary_search_by_key(&k, |c| c.entry) {
-                            add(sums, from[x].state, &from[x].out, partner[k as usize], -1.0);
+                            sums.add_pair(from[x].state, &from[x].out, partner[k as usize], -1.0);
                         }
                     }
                 }
@@ -168,22 +166,21 @@ pub(crate) fn contact_forces(
                 too_deep |= t.compute(ctx, h.run(local), owner_run, partner_run, limit);
                 for (e, state, o) in t.pairs() {
                     while let Some(c) = own.next_if(|c| (c.entry as usize) < base + e) {
-                        add(sums, c.state, &c.out, owner[c.entry as usize], 1.0);
+                        sums.add_pair(c.state, &c.out, owner[c.entry as usize], 1.0);
                     }
-                    add(sums, state, o, owner_run[e], 1.0);
-                    add(sums, state, o, partner_run[e], -1.0);
+                    sums.add_pair(state, o, owner_run[e], 1.0);
+                    sums.add_pair(state, o, partner_run[e], -1.0);
                 }
             }
             for c in own {
-                add(sums, c.state, &c.out, owner[c.entry as usize], 1.0);
+                sums.add_pair(c.state, &c.out, owner[c.entry as usize], 1.0);
             }
             // The part's bodies now have all their pairs: finish them.
             let mut non_finite = false;
-            for (k, sum) in sums.iter().enumerate() {
+            for k in 0..sums.force.len() {
                 let bi = b0 + k;
                 let spheres = first[bi] as usize - cuts[p]..(first[bi] + count[bi]) as usize - cuts[p];
-                let (fs, ts, us) = sum.total(&wc[spheres], inertia[bi], omega[k], ctx.dt);
-                (force[k], torque[k], absorbed[k]) = (fs, ts, us);
+                let (fs, ts) = sums.finish(k, &wc[spheres], inertia[bi], omega[k], ctx.dt);
                 if let Some(h) = ctx.kick {
                     integrate::kick_body(&mut vel[k], &mut ang_mom[k], &mut omega[k], fs, ts, mass[bi], inertia[bi], orient[bi], h);
                     non_finite |= !(is_finite(pos[bi]) && is_finite(vel[k]) && is_finite(omega[k]));
@@ -237,63 +234,70 @@ fn split_histories<'a>(pair: &'a mut [PairHistory], rolling: &'a mut [Vec3], cut
     pairs.into_iter().zip(split_mut(rolling, cuts)).map(|(pair, rolling)| Histories { pair, rolling }).collect()
 }
 
-/// What the contact pass adds up for one body, in a fixed order: gravity, the pairs as
-/// [`contact_forces`] meets them, then the body's walls ([`BodySums::total`]).
-#[derive(Clone, Copy)]
-pub(crate) struct BodySums {
-    force: Vec3,
-    torque: Vec3,
+/// What the contact pass adds up for the bodies of one part (index k within it), in a fixed
+/// order: gravity, the pairs as [`contact_forces`] meets them, then the body's walls
+/// ([`PartSums::finish`]). Summed straight into the bodies' force, torque and strain-energy
+/// arrays: no per-body record beside them (it cost 80 B a body).
+struct PartSums<'a> {
+    force: &'a mut [Vec3],
+    torque: &'a mut [Vec3],
     /// Constant rolling torques, limited together at the end.
-    rolling: Vec3,
-    energy: f64,
+    rolling: &'a mut [Vec3],
+    energy: &'a mut [f64],
+    /// The part's first body, and what a pair's sphere tells of its body.
+    b0: usize,
+    views: &'a [SphereView],
+    body: &'a [u32],
 }
 
-impl BodySums {
-    /// The start of every body's sums: its weight.
+impl PartSums<'_> {
+    /// The start of a body's sums: its weight.
     #[inline]
-    fn with_weight(gravity: Vec3, mass: f64) -> Self {
-        BodySums { force: scale(gravity, mass), torque: ZERO, rolling: ZERO, energy: 0.0 }
+    fn start(&mut self, k: usize, gravity: Vec3, mass: f64) {
+        (self.force[k], self.torque[k], self.rolling[k], self.energy[k]) = (scale(gravity, mass), ZERO, ZERO, 0.0);
     }
 
-    /// Force, torque and strain energy of the body with its spheres' wall contacts `walls`
-    /// added. The constant rolling torques of all a body's contacts are limited together so
-    /// they cannot reverse its spin (`omega`, smallest principal moment of `inertia`) within
+    /// Body k's force and torque with its spheres' wall contacts `walls` added (its strain
+    /// energy too). The constant rolling torques of all a body's contacts are limited together
+    /// so they cannot reverse its spin (`omega`, smallest principal moment of `inertia`) within
     /// the step dt (each alone may, and with several contacts the overshoots compound into a
     /// growing oscillation).
     #[inline]
-    fn total(&self, walls: &[Vec<WallContact>], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3, f64) {
-        let mut sum = *self;
+    fn finish(&mut self, k: usize, walls: &[Vec<WallContact>], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3) {
+        let (force, torque, rolling, energy) = (&mut self.force[k], &mut self.torque[k], &mut self.rolling[k], &mut self.energy[k]);
         for c in walls.iter().flatten() {
-            sum.force = add(sum.force, c.force);
-            sum.torque = add(sum.torque, c.torque_body);
-            sum.rolling = add(sum.rolling, c.rolling);
-            sum.energy += c.energy;
+            *force = add(*force, c.force);
+            *torque = add(*torque, c.torque_body);
+            *rolling = add(*rolling, c.rolling);
+            *energy += c.energy;
         }
-        let BodySums { force, mut torque, rolling, energy } = sum;
-        let roll_mag = norm(rolling);
+        let roll_mag = norm(*rolling);
         if roll_mag > 0.0 {
             let brake = min3(inertia) * norm(omega) / dt;
-            torque = add(torque, scale(rolling, roll_mag.min(brake) / roll_mag));
+            *torque = add(*torque, scale(*rolling, roll_mag.min(brake) / roll_mag));
         }
-        (force, torque, energy)
+        (*force, *torque)
     }
 
-    /// A pair-list entry, seen from its first sphere (side = 1) or its second (−1; the force and
-    /// elastic torque reverse, exactly); x is the body's centre, lever its sphere's radius.
-    #[inline]
-    fn add_pair(&mut self, state: PairState, o: &PairOut, x: Vec3, lever: f64, side: f64) {
+    /// A pair-list entry, seen from one of its spheres (of this part's bodies): the entry's
+    /// first (side = 1) or its second (−1; the force and elastic torque reverse, exactly).
+    #[inline(always)]
+    fn add_pair(&mut self, state: PairState, o: &PairOut, sphere: u32, side: f64) {
         if state == PairState::Apart {
             return;
         }
+        let v = &self.views[sphere as usize];
+        let (k, x, lever) = (self.body[sphere as usize] as usize - self.b0, v.centre, v.radius);
         let f = scale(o.force, side);
-        self.force = add(self.force, f);
-        self.torque = add(self.torque, cross(sub(o.point, x), f));
+        self.force[k] = add(self.force[k], f);
+        let torque = &mut self.torque[k];
+        *torque = add(*torque, cross(sub(o.point, x), f));
         if state == PairState::ConstantRolling {
-            axpy(&mut self.rolling, side * lever, o.rolling);
+            axpy(&mut self.rolling[k], side * lever, o.rolling);
         } else {
-            axpy(&mut self.torque, side, o.rolling);
+            axpy(torque, side, o.rolling);
         }
-        self.energy += if side > 0.0 { o.energy_i } else { o.energy_j };
+        self.energy[k] += if side > 0.0 { o.energy_i } else { o.energy_j };
     }
 }
 

@@ -3,6 +3,7 @@
 //! Multi-sphere rigid grains, Hertz–Mindlin contact with rolling resistance, analytic and
 //! triangle-mesh walls with prescribed motion, Verlet neighbour lists, deterministic threading.
 pub mod breakage;
+mod capacity;
 pub mod contact;
 pub mod error;
 pub mod forces;

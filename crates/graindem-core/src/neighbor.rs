@@ -4,6 +4,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::capacity::reserve_for;
 use crate::contact::PairHistory;
 #[cfg(doc)]
 use crate::contact::ContactHistory;
@@ -110,24 +111,30 @@ impl NeighborList {
             })
             .collect();
         // The pairs with a history (those in contact), from the old list before it is rewritten.
+        let keep_rolling = self.keep_rolling;
+        let has_history = |k: usize| self.history[k] != PairHistory::default() || (keep_rolling && self.rolling[k] != ZERO);
         let carried = &mut self.carried;
         carried.pairs.clear();
         carried.rolling.clear();
-        for k in 0..self.partner.len() {
-            let h = self.history[k];
-            let rolling = if self.keep_rolling { self.rolling[k] } else { ZERO };
-            if h == PairHistory::default() && rolling == ZERO {
-                continue;
-            }
-            carried.pairs.push((self.owner[k], self.partner[k], h));
-            if self.keep_rolling {
-                carried.rolling.push(rolling);
+        let count = (0..self.partner.len()).filter(|&k| has_history(k)).count();
+        reserve_for(&mut carried.pairs, count);
+        if keep_rolling {
+            reserve_for(&mut carried.rolling, count);
+        }
+        for k in (0..self.partner.len()).filter(|&k| has_history(k)) {
+            carried.pairs.push((self.owner[k], self.partner[k], self.history[k]));
+            if keep_rolling {
+                carried.rolling.push(self.rolling[k]);
             }
         }
         let (start, owner, partner) = (&mut self.start, &mut self.owner, &mut self.partner);
+        let len = tasks.iter().map(|(partners, _)| partners.len()).sum();
         start.clear();
         owner.clear();
         partner.clear();
+        reserve_for(start, n + 1);
+        reserve_for(owner, len);
+        reserve_for(partner, len);
         start.push(0u32);
         let mut i = 0u32;
         for (partners, lengths) in &tasks {
@@ -141,10 +148,12 @@ impl NeighborList {
         drop(tasks);
         let (history, rolling) = (&mut self.history, &mut self.rolling);
         history.clear();
-        history.resize(partner.len(), PairHistory::default());
+        reserve_for(history, len);
+        history.resize(len, PairHistory::default());
         if self.keep_rolling {
             rolling.clear();
-            rolling.resize(partner.len(), ZERO);
+            reserve_for(rolling, len);
+            rolling.resize(len, ZERO);
         }
         for (c, &(mut a, mut b, h)) in carried.pairs.iter().enumerate() {
             if let Some(map) = sphere_map {
@@ -169,6 +178,7 @@ impl NeighborList {
         // Reverse index: each sphere's slots as partner.
         let count = &mut self.rstart;
         count.clear();
+        reserve_for(count, n + 1);
         count.resize(n + 1, 0);
         for &j in partner.iter() {
             count[j as usize + 1] += 1;
@@ -179,13 +189,15 @@ impl NeighborList {
         let mut fill = count[..n].to_vec();
         let rslot = &mut self.rslot;
         rslot.clear();
-        rslot.resize(partner.len(), 0);
+        reserve_for(rslot, len);
+        rslot.resize(len, 0);
         for (k, &j) in partner.iter().enumerate() {
             rslot[fill[j as usize] as usize] = k as u32;
             fill[j as usize] += 1;
         }
         self.sort_body_runs(body);
         self.ref_pos.clear();
+        reserve_for(&mut self.ref_pos, n);
         self.ref_pos.extend_from_slice(pos);
         self.builds += 1;
     }

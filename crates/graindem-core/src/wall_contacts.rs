@@ -112,6 +112,11 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
             };
             let lever = cross(rho, f.force);
             let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
+            // Most spheres at a wall touch one: room for one more contact at a time (a
+            // vector's first growth makes room for four).
+            if contacts.len() == contacts.capacity() {
+                contacts.reserve_exact(1);
+            }
             contacts.push(WallContact { wall: wi as u32, feature: hit.feature, history: hist, force: f.force, torque_body, rolling, point: cp, energy });
         }
     }

@@ -476,8 +476,24 @@ fn restitution_for_damping(g: f64) -> f64 {
     graindem_core::material::restitution_for_damping(g)
 }
 
+/// Blocks of 128 KiB and more straight from the system (mmap), so that the arrays the engine
+/// frees (a rebuilt list's, a reordered state's) go back to it. glibc otherwise raises that
+/// threshold each time such a block is freed, serves the next arrays from its heap, and the
+/// holes they leave there cannot be given back: 7 MB of a 50 000-sphere bed's peak, measured.
+/// A threshold the user set (`MALLOC_MMAP_THRESHOLD_`) is left as it is.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn pin_mmap_threshold() {
+    if std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_none() {
+        // SAFETY: mallopt only sets a parameter of the allocator; setting this one also stops
+        // glibc from moving it (mallopt(3)).
+        unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024) };
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    pin_mmap_threshold();
     m.add("__version__", graindem_core::VERSION)?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
     m.add_class::<PySimulation>()?;
