@@ -91,6 +91,9 @@ pub(crate) fn contact_forces(
 ) -> (bool, bool) {
     let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces);
     let parts = cuts.len() - 1;
+    if parts > 1 {
+        nl.reverse_index(body);
+    }
     let NeighborList { owner, partner, history, rolling, start, rstart, rslot, .. } = nl;
     let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();

@@ -25,9 +25,15 @@ pub struct NeighborList {
     /// For each sphere j, the pair slots whose partner is j (the pair loop's parts find the
     /// crossing pairs of earlier parts through them); the spheres of one body (consecutive, the
     /// same `body`) share one ascending run `rstart[first]..rstart[first + count]`, so a body's
-    /// partner entries are in list order.
+    /// partner entries are in list order. Made on demand ([`NeighborList::reverse_index`]):
+    /// a run on one thread never needs it (5 % of a bed's memory).
+    #[serde(skip)]
     pub rstart: Vec<u32>,
+    #[serde(skip)]
     pub rslot: Vec<u32>,
+    /// `rstart` and `rslot` are those of this list.
+    #[serde(skip)]
+    reverse_made: bool,
     /// Sphere positions when the list was built.
     pub ref_pos: Vec<Vec3>,
     pub builds: u64,
@@ -67,9 +73,38 @@ impl NeighborList {
         }
     }
 
+    /// Makes the reverse index (`rstart`, `rslot`) of this list, unless it is made already.
+    pub(crate) fn reverse_index(&mut self, body: &[u32]) {
+        if self.reverse_made {
+            return;
+        }
+        let (n, len) = (self.start.len().saturating_sub(1), self.len());
+        let count = &mut self.rstart;
+        count.clear();
+        reserve_for(count, n + 1);
+        count.resize(n + 1, 0);
+        for &j in &self.partner {
+            count[j as usize + 1] += 1;
+        }
+        for i in 0..n {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count[..n].to_vec();
+        let rslot = &mut self.rslot;
+        rslot.clear();
+        reserve_for(rslot, len);
+        rslot.resize(len, 0);
+        for (k, &j) in self.partner.iter().enumerate() {
+            rslot[fill[j as usize] as usize] = k as u32;
+            fill[j as usize] += 1;
+        }
+        self.sort_body_runs(body);
+        self.reverse_made = true;
+    }
+
     /// Puts the partner slots of each body's spheres (consecutive spheres with the same `body`)
-    /// in one ascending run; also for a list restored from a checkpoint of an earlier version.
-    pub(crate) fn sort_body_runs(&mut self, body: &[u32]) {
+    /// in one ascending run.
+    fn sort_body_runs(&mut self, body: &[u32]) {
         let n = body.len().min(self.rstart.len().saturating_sub(1));
         let mut s = 0;
         while s < n {
@@ -175,27 +210,7 @@ impl NeighborList {
                 }
             }
         }
-        // Reverse index: each sphere's slots as partner.
-        let count = &mut self.rstart;
-        count.clear();
-        reserve_for(count, n + 1);
-        count.resize(n + 1, 0);
-        for &j in partner.iter() {
-            count[j as usize + 1] += 1;
-        }
-        for i in 0..n {
-            count[i + 1] += count[i];
-        }
-        let mut fill = count[..n].to_vec();
-        let rslot = &mut self.rslot;
-        rslot.clear();
-        reserve_for(rslot, len);
-        rslot.resize(len, 0);
-        for (k, &j) in partner.iter().enumerate() {
-            rslot[fill[j as usize] as usize] = k as u32;
-            fill[j as usize] += 1;
-        }
-        self.sort_body_runs(body);
+        self.reverse_made = false;
         self.ref_pos.clear();
         reserve_for(&mut self.ref_pos, n);
         self.ref_pos.extend_from_slice(pos);

@@ -20,7 +20,7 @@ use crate::neighbor::{CellGrid, NeighborList};
 use crate::parallel::LoopPieces;
 use crate::shape::MassProperties;
 use crate::sphere_view::{self, SphereView};
-use crate::state::{BodySpec, ParticleState};
+use crate::state::{move_in_place, BodySpec, ParticleState};
 
 /// Default time step as a fraction of the smallest Rayleigh time.
 pub const DEFAULT_RAYLEIGH_FRACTION: f64 = 0.2;
@@ -502,23 +502,18 @@ impl Simulation {
     /// Sort bodies by grid cell so neighbours sit close in memory; returns the sphere index map.
     fn reorder_spatially(&mut self) -> Vec<u32> {
         let b = &self.particles.bodies;
-        let radius = &self.particles.spheres.radius;
-        let grid = CellGrid::new(&b.pos, radius, self.skin);
         let mut order: Vec<usize> = (0..b.len()).collect();
-        order.sort_by_key(|&i| (grid.cell_index(b.pos[i]), b.id[i]));
+        {
+            let grid = CellGrid::new(&b.pos, &self.particles.spheres.radius, self.skin);
+            order.sort_by_key(|&i| (grid.cell_index(b.pos[i]), b.id[i]));
+        }
         self.apply_order(&order)
     }
 
     /// Keep the bodies in `order` (dropping the others) and carry the per-sphere wall contacts.
     fn apply_order(&mut self, order: &[usize]) -> Vec<u32> {
         let map = self.particles.reorder(order);
-        let mut wc = vec![Vec::new(); self.particles.spheres.pos.len()];
-        for (old, new) in map.iter().enumerate() {
-            if *new != u32::MAX {
-                wc[*new as usize] = std::mem::take(&mut self.wall_contacts[old]);
-            }
-        }
-        self.wall_contacts = wc;
+        move_in_place(&mut self.wall_contacts, &map);
         map
     }
 
@@ -615,6 +610,7 @@ impl Simulation {
             let parent: Vec<(Vec3, f64)> = own.iter().map(|&k| (s.pos[k], s.radius[k])).collect();
             // Spheres near the parent: its neighbour-list partners, both directions.
             let mut near: Vec<usize> = Vec::new();
+            self.nlist.reverse_index(&s.body);
             for &k in &own {
                 let nl = &self.nlist;
                 near.extend(nl.partner[nl.start[k] as usize..nl.start[k + 1] as usize].iter().map(|&j| j as usize));
@@ -768,7 +764,6 @@ impl Simulation {
 
     /// Rebuild derived caches after loading from a checkpoint.
     pub(crate) fn after_load(&mut self) {
-        self.nlist.sort_body_runs(&self.particles.spheres.body);
         self.pair_table.clear();
         self.prepare_pair_table();
         self.contact_scratch = ContactScratch::default();

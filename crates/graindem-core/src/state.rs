@@ -125,51 +125,115 @@ impl ParticleState {
 
     /// Keep the bodies listed in `order` (indices into the current arrays), in that order.
     /// Returns the map old sphere index → new sphere index (u32::MAX for a dropped body's).
-    /// The arrays are permuted one at a time, each into one allocation of its final size: a
-    /// reorder holds one array's copy beyond the state, not a second state (which set the peak
-    /// memory of a 10 000-sphere bed, measured), and leaves no freed blocks of odd sizes behind.
+    /// The arrays are permuted in place ([`move_in_place`]): a reorder holds no second copy of
+    /// any array (a copy of each in turn, then of the whole state before that, set the peak
+    /// memory of a bed, measured), and leaves no freed blocks behind.
     pub fn reorder(&mut self, order: &[usize]) -> Vec<u32> {
         let Bodies { id, pos, vel, orient, ang_mom, omega, mass, inertia, material, force, torque, first, count, diameter, fracture_energy, damage, event_peak } =
             &mut self.bodies;
         let Spheres { body, offset, radius, pos: sphere_pos } = &mut self.spheres;
+        let mut body_map = vec![u32::MAX; id.len()];
         let mut sphere_map = vec![u32::MAX; body.len()];
         let n_spheres = order.iter().map(|&i| count[i] as usize).sum();
-        let (mut sphere_order, mut new_body) = (Vec::with_capacity(n_spheres), Vec::with_capacity(n_spheres));
-        let mut new_first = Vec::with_capacity(order.len());
+        let (mut new_body, mut new_first) = (Vec::with_capacity(n_spheres), Vec::with_capacity(order.len()));
         for (new_b, &i) in order.iter().enumerate() {
-            new_first.push(sphere_order.len() as u32);
+            body_map[i] = new_b as u32;
+            new_first.push(new_body.len() as u32);
             let f = first[i] as usize;
-            for (m, s) in sphere_map[f..f + count[i] as usize].iter_mut().zip(f..) {
-                *m = sphere_order.len() as u32;
-                sphere_order.push(s);
+            for m in &mut sphere_map[f..f + count[i] as usize] {
+                *m = new_body.len() as u32;
                 new_body.push(new_b as u32);
             }
         }
         (*body, *first) = (new_body, new_first);
-        permute(offset, &sphere_order);
-        permute(radius, &sphere_order);
-        permute(sphere_pos, &sphere_order);
-        permute(id, order);
-        permute(pos, order);
-        permute(vel, order);
-        permute(orient, order);
-        permute(ang_mom, order);
-        permute(omega, order);
-        permute(mass, order);
-        permute(inertia, order);
-        permute(material, order);
-        permute(force, order);
-        permute(torque, order);
-        permute(count, order);
-        permute(diameter, order);
-        permute(fracture_energy, order);
-        permute(damage, order);
-        permute(event_peak, order);
+        let mut moves = Moves::new(&sphere_map);
+        moves.apply(offset);
+        moves.apply(radius);
+        moves.apply(sphere_pos);
+        let mut moves = Moves::new(&body_map);
+        moves.apply(id);
+        moves.apply(pos);
+        moves.apply(vel);
+        moves.apply(orient);
+        moves.apply(ang_mom);
+        moves.apply(omega);
+        moves.apply(mass);
+        moves.apply(inertia);
+        moves.apply(material);
+        moves.apply(force);
+        moves.apply(torque);
+        moves.apply(count);
+        moves.apply(diameter);
+        moves.apply(fracture_energy);
+        moves.apply(damage);
+        moves.apply(event_peak);
         sphere_map
     }
 }
 
-/// `v` becomes `v[order[0]], v[order[1]], ...`, in one allocation.
-fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
-    *v = order.iter().map(|&i| v[i]).collect();
+/// Moves the elements of `v` to their new places in place: element k to `map[k]`, or, where
+/// `map[k]` is u32::MAX, dropped (the kept elements' new places are 0, 1, … in some order).
+pub(crate) fn move_in_place<T>(v: &mut Vec<T>, map: &[u32]) {
+    Moves::new(map).apply(v);
+}
+
+/// The moves of [`move_in_place`], made once for several arrays of the same length.
+struct Moves {
+    /// A permutation: each element's new place, the dropped ones' past the kept ones.
+    to: Vec<u32>,
+    kept: usize,
+    done: Vec<bool>,
+}
+
+impl Moves {
+    fn new(map: &[u32]) -> Self {
+        let kept = map.iter().filter(|&&m| m != u32::MAX).count();
+        let mut tail = kept as u32;
+        let to = map
+            .iter()
+            .map(|&m| {
+                if m != u32::MAX {
+                    return m;
+                }
+                tail += 1;
+                tail - 1
+            })
+            .collect();
+        Moves { to, kept, done: vec![false; map.len()] }
+    }
+
+    /// Follows each cycle of the permutation from its first element: swapping it with the
+    /// place it goes to brings the element that belongs at the first element's place next.
+    fn apply<T>(&mut self, v: &mut Vec<T>) {
+        assert_eq!(v.len(), self.to.len(), "an array of the state has the wrong length");
+        self.done.fill(false);
+        for start in 0..v.len() {
+            let mut j = self.to[start] as usize;
+            while j != start && !self.done[start] {
+                v.swap(start, j);
+                self.done[j] = true;
+                j = self.to[j] as usize;
+            }
+            self.done[start] = true;
+        }
+        v.truncate(self.kept);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn moves_in_place_follow_the_map_and_drop_the_unmapped() {
+        let mut v: Vec<String> = ["a", "b", "c", "d", "e", "f"].map(String::from).to_vec();
+        // a → 2, b dropped, c → 0, d → 3, e dropped, f → 1: two cycles once the dropped go last
+        move_in_place(&mut v, &[2, u32::MAX, 0, 3, u32::MAX, 1]);
+        assert_eq!(v, ["c", "f", "a", "d"]);
+        let mut w = vec![10, 11, 12];
+        move_in_place(&mut w, &[0, 1, 2]);
+        assert_eq!(w, [10, 11, 12]);
+        move_in_place(&mut w, &[1, 2, 0]);
+        assert_eq!(w, [12, 10, 11]);
+    }
 }
