@@ -247,16 +247,18 @@ def run_graindem_child(scene: str, n: int, settle: int, steps: int, threads: int
     spheres = n if scene == "spheres" else n * GRAIN[3]
     weight = sim.masses().sum() * 9.81
     print(json.dumps({"seconds": secs, "spheres": spheres, "contacts_per_sphere": 2 * pairs / spheres,
-                      "bed_height": bed_height(scene, sim.positions(), sim.orientations()),
+                      "bed_height": bed_height(scene, sim),
                       "bottom_load_over_weight": floor.force[2] / -weight, "rss_before_particles_mb": before}))
 
 
-def bed_height(scene: str, positions: np.ndarray, orientations: np.ndarray) -> float:
-    """Highest sphere centre + R, as LIGGGHTS' max z is reported. On the arrays, in the child:
-    sending the positions to the parent as JSON lists grew the child by ~8 MB at 10 000
-    spheres, which its peak RSS would have charged to the engine."""
+def bed_height(scene: str, sim) -> float:
+    """Highest sphere centre + R, as LIGGGHTS' max z is reported. In the child, from only the
+    arrays it needs: sending the positions to the parent as JSON lists grew the child by ~8 MB
+    at 10 000 spheres, which its peak RSS would have charged to the engine."""
+    positions = sim.positions()
     if scene == "spheres":
         return float(positions[:, 2].max()) + R
+    orientations = sim.orientations()
     # z of each sphere of a grain: the body's z plus the third row of its rotation matrix
     # (q = w, x, y, z) applied to the sphere's offset
     w, x, y, z = orientations.T

@@ -14,10 +14,10 @@ from graindem.progress import Progress
 SimulationError = _core.SimulationError
 
 
-def _array(native: bytes) -> np.ndarray:
-    """A writable float64 array of the core's per-body values (sent as the bytes of a native
-    array)."""
-    return np.frombuffer(native, dtype=np.float64).copy()
+def _array(native: bytearray) -> np.ndarray:
+    """A writable float64 array of the core's per-body values, on the bytearray they come in
+    (the bytes of a native array: no copy)."""
+    return np.frombuffer(native, dtype=np.float64)
 
 
 def _vec3(name: str, v) -> tuple[float, float, float]:

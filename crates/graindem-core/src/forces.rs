@@ -99,7 +99,7 @@ pub(crate) fn contact_forces(
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     absorbed.resize(bodies.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
-    // Each part starts its bodies' sums (with their weight) itself: no serial pass over them.
+    // Each part starts its bodies' sums ([`PartSums::start`]) itself: no serial pass over them.
     sc.rolling.resize(mass.len(), ZERO);
     sc.touching.resize_with(parts, Touching::default);
     sc.walls.resize_with(parts, WallScratch::default);

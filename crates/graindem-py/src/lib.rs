@@ -2,7 +2,7 @@
 use pyo3::create_exception;
 use pyo3::exceptions::{PyIOError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict};
+use pyo3::types::{PyByteArray, PyDict};
 use std::path::PathBuf;
 
 use graindem_core::breakage::TavaresParams;
@@ -22,10 +22,12 @@ fn to_py(e: SimError) -> PyErr {
     }
 }
 
-/// Per-body values as the bytes of a native f64 array (the wrapper views them with numpy): a
-/// list of Python floats would cost four times the array, ~5 MB for the positions of 50 000 bodies.
-fn f64_bytes<'py>(py: Python<'py>, len: usize, values: impl Iterator<Item = f64>) -> PyResult<Bound<'py, PyBytes>> {
-    PyBytes::new_with(py, 8 * len, |buf| {
+/// Per-body values as the bytes of a native f64 array, in a bytearray that the wrapper's numpy
+/// array then uses as its own (writable) memory: one copy of the engine's values, where a list
+/// of Python floats would cost four times the array (~5 MB for the positions of 50 000 bodies)
+/// and immutable bytes a second copy.
+fn f64_bytes<'py>(py: Python<'py>, len: usize, values: impl Iterator<Item = f64>) -> PyResult<Bound<'py, PyByteArray>> {
+    PyByteArray::new_with(py, 8 * len, |buf| {
         for (b, x) in buf.chunks_exact_mut(8).zip(values) {
             b.copy_from_slice(&x.to_ne_bytes());
         }
@@ -34,11 +36,11 @@ fn f64_bytes<'py>(py: Python<'py>, len: usize, values: impl Iterator<Item = f64>
 }
 
 /// Rows of N values (vectors, quaternions), flat.
-fn rows_bytes<'py, const N: usize>(py: Python<'py>, v: &[[f64; N]]) -> PyResult<Bound<'py, PyBytes>> {
+fn rows_bytes<'py, const N: usize>(py: Python<'py>, v: &[[f64; N]]) -> PyResult<Bound<'py, PyByteArray>> {
     f64_bytes(py, N * v.len(), v.iter().flatten().copied())
 }
 
-fn slice_bytes<'py>(py: Python<'py>, v: &[f64]) -> PyResult<Bound<'py, PyBytes>> {
+fn slice_bytes<'py>(py: Python<'py>, v: &[f64]) -> PyResult<Bound<'py, PyByteArray>> {
     f64_bytes(py, v.len(), v.iter().copied())
 }
 
@@ -350,37 +352,37 @@ impl PySimulation {
     fn ids(&self) -> Vec<u64> {
         self.sim.particles.bodies.id.clone()
     }
-    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.pos)
     }
-    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.vel)
     }
-    fn angular_velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn angular_velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.omega)
     }
-    fn angular_momenta<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn angular_momenta<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.ang_mom)
     }
-    fn orientations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn orientations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.orient)
     }
-    fn forces<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn forces<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.force)
     }
-    fn masses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn masses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         slice_bytes(py, &self.sim.particles.bodies.mass)
     }
-    fn diameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn diameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         slice_bytes(py, &self.sim.particles.bodies.diameter)
     }
-    fn principal_inertia<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn principal_inertia<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.inertia)
     }
-    fn sphere_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn sphere_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.spheres.pos)
     }
-    fn sphere_radii<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    fn sphere_radii<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         slice_bytes(py, &self.sim.particles.spheres.radius)
     }
     fn sphere_bodies(&self) -> Vec<u64> {
