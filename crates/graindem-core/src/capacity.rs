@@ -3,7 +3,8 @@
 /// Makes room in `v` for `len` elements; when it must grow, to `len` and an eighth more
 /// rather than to twice its capacity. The neighbour list's arrays grow a little at each
 /// rebuild while a bed compacts and are kept for the rest of the run, so doubling left up
-/// to half of each unused (~10 MB of a 50 000-sphere bed, measured).
+/// to half of each unused (~10 MB of a 50 000-sphere bed's heap with the wall contacts' first
+/// growth, measured).
 pub(crate) fn reserve_for<T>(v: &mut Vec<T>, len: usize) {
     if v.capacity() < len {
         v.reserve_exact(len + len / 8 - v.len());

@@ -75,8 +75,8 @@ impl Context<'_> {
 /// Each part also computes the wall contacts of its spheres first (`ws`, into `wall_contacts`)
 /// and, its bodies' sums then being complete, finishes its bodies ([`PartSums::finish`]: walls
 /// added to their force, torque and strain energy (J, into `absorbed`), and with `ctx.kick`
-/// their second half kick): the whole contact computation of a step in one parallel region. Returns whether an
-/// overlap is too deep and whether a body's state is no longer finite.
+/// their second half kick): the whole contact computation of a step in one parallel region.
+/// Returns whether an overlap is too deep and whether a body's state is no longer finite.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn contact_forces(

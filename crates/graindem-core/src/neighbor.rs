@@ -26,7 +26,7 @@ pub struct NeighborList {
     /// crossing pairs of earlier parts through them); the spheres of one body (consecutive, the
     /// same `body`) share one ascending run `rstart[first]..rstart[first + count]`, so a body's
     /// partner entries are in list order. Made on demand ([`NeighborList::reverse_index`]):
-    /// a run on one thread never needs it (5 % of a bed's memory).
+    /// a run on one thread never needs it (1.4 MB of a 50 000-sphere bed's peak, measured).
     #[serde(skip)]
     pub rstart: Vec<u32>,
     #[serde(skip)]

@@ -503,6 +503,7 @@ impl Simulation {
     fn reorder_spatially(&mut self) -> Vec<u32> {
         let b = &self.particles.bodies;
         let mut order: Vec<usize> = (0..b.len()).collect();
+        // The grid is dropped before the state is permuted: its arrays would add to that peak.
         {
             let grid = CellGrid::new(&b.pos, &self.particles.spheres.radius, self.skin);
             order.sort_by_key(|&i| (grid.cell_index(b.pos[i]), b.id[i]));
