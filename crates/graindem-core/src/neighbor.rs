@@ -145,6 +145,7 @@ impl NeighborList {
                 (partners, lengths)
             })
             .collect();
+        drop(grid); // before the list grows: its arrays would add to the rebuild's peak
         // The pairs with a history (those in contact), from the old list before it is rewritten.
         let keep_rolling = self.keep_rolling;
         let has_history = |k: usize| self.history[k] != PairHistory::default() || (keep_rolling && self.rolling[k] != ZERO);
