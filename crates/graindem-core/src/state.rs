@@ -208,8 +208,11 @@ impl Moves {
         assert_eq!(v.len(), self.to.len(), "an array of the state has the wrong length");
         self.done.fill(false);
         for start in 0..v.len() {
+            if self.done[start] {
+                continue; // placed with an earlier cycle
+            }
             let mut j = self.to[start] as usize;
-            while j != start && !self.done[start] {
+            while j != start {
                 v.swap(start, j);
                 self.done[j] = true;
                 j = self.to[j] as usize;
