@@ -318,7 +318,7 @@ mod tests {
         nl.rebuild(&pos, &radius, &body, skin, None);
         assert_eq!((nl.owner.clone(), nl.partner.clone()), (vec![0, 1], vec![1, 2]));
         assert_eq!(nl.rolling.len(), 2);
-        let touching = PairHistory { tangential: [1e-6, 2e-6, 0.0], overlap: 0.1 };
+        let touching = PairHistory { tangential: [1e-6, 2e-6, 0.0] };
         (nl.history[0], nl.rolling[0]) = (touching, [0.0, 0.0, 3e-7]);
         // Reverse the order of the spheres (old k goes to 3 - k) and move sphere 2 out of reach.
         pos.reverse();

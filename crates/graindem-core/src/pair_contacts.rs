@@ -178,7 +178,6 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, a: &Sp
         },
     };
     let f = contact_force(&t.k, &p, h, ctx.dt);
-    h.overlap = t.k.overlap;
     let (energy_i, energy_j) = if mp.breakable {
         let (un, ut) = strain_energy(&p, t.k.overlap, h);
         (mp.share * (un + mp.shear_fraction.0 * ut), (1.0 - mp.share) * (un + mp.shear_fraction.1 * ut))
@@ -234,10 +233,10 @@ impl Histories<'_> {
         }
     }
 
-    /// A touching pair always leaves a positive overlap in its history.
-    #[inline]
+    /// Whether entry e has a history to reset once its spheres part.
+    #[inline(always)]
     pub(crate) fn touched(&self, e: usize) -> bool {
-        self.pair[e].overlap != 0.0
+        self.pair[e].tangential != ZERO || self.rolling.get(e).is_some_and(|&r| r != ZERO)
     }
 }
 
@@ -252,7 +251,6 @@ struct LaneContacts {
     force: [Lanes; 3],
     point: [Lanes; 3],
     rolling: [Lanes; 3],
-    overlap: Lanes,
     tangential: [Lanes; 3],
     too_deep: LaneMask,
     state: [PairState; WIDTH],
@@ -277,7 +275,7 @@ fn lane_contacts(ctx: &Context, a: [&SphereView; WIDTH], b: [&SphereView; WIDTH]
     let nt = normal_tangential(&t.k, &hm, &mut xi, ctx.dt);
     let rolling = constant_torque(&t.k, lanes(|l| mp[l].rolling_friction), nt.normal_force);
     let state = from_fn(|l| PairState::touching(mp[l].rolling_model == RollingModel::Cdt));
-    LaneContacts { force: nt.force, point: t.point, rolling, overlap: t.k.overlap, tangential: xi, too_deep: t.too_deep, state }
+    LaneContacts { force: nt.force, point: t.point, rolling, tangential: xi, too_deep: t.too_deep, state }
 }
 
 /// Most list entries in one run handed to [`Touching::compute`]: the loop's scratch then
@@ -297,7 +295,7 @@ pub(crate) struct Touching {
     out: Vec<PairOut>,
     /// Positions in `entry` of the pairs left to the lanes.
     queued: Vec<u32>,
-    /// Entries of the pairs that came apart this step.
+    /// Entries of the pairs apart this step.
     parted: Box<[u32; RUN]>,
 }
 
@@ -322,17 +320,17 @@ impl Touching {
     }
 
     /// Finds the touching pairs of one run of the list (`owner`, `partner`, `history` of the
-    /// same entries) and computes their contacts; pairs apart get their history reset (a
-    /// touching pair always leaves a positive overlap in it). Entries whose partner is at or
+    /// same entries) and computes their contacts; pairs apart get their history reset (those
+    /// with one: [`Histories::touched`]). Entries whose partner is at or
     /// past `limit` are left alone (computed elsewhere). True if an overlap is too deep.
     pub(crate) fn compute(&mut self, ctx: &Context, mut history: Histories, owner: &[u32], partner: &[u32], limit: u32) -> bool {
         let len = history.pair.len();
         assert!(len <= RUN && owner.len() == len && partner.len() == len, "a run of at most RUN entries");
         // Whether a pair touches is a coin toss in a bed: every entry is written and only the
         // touching ones counted, instead of a branch the CPU mispredicts half the time. The
-        // pairs that just came apart are listed the same way.
+        // pairs apart are listed the same way; few of them have a history left to reset.
         let (mut n, mut m) = (0, 0);
-        for (e, ((h, &i), &j)) in history.pair.iter().zip(owner).zip(partner).enumerate() {
+        for (e, (&i, &j)) in owner.iter().zip(partner).enumerate() {
             let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
             let cut = a.radius + b.radius;
             let apart = norm2(sub(a.pos, b.pos)) >= cut * cut;
@@ -341,11 +339,13 @@ impl Touching {
             self.entry[n & (RUN - 1)] = e as u32;
             n += usize::from(!apart & !crossing);
             self.parted[m & (RUN - 1)] = e as u32;
-            m += usize::from(apart & !crossing & (h.overlap != 0.0));
+            m += usize::from(apart & !crossing);
         }
         self.count = n;
         for &e in &self.parted[..m] {
-            history.set(e as usize, &ContactHistory::default());
+            if history.touched(e as usize) {
+                history.set(e as usize, &ContactHistory::default());
+            }
         }
         self.queued.clear();
         let mut too_deep = false;
@@ -396,7 +396,6 @@ impl Touching {
             for l in 0..chunk.len() {
                 let h = &mut history[e[l]];
                 h.tangential = lane_of(c.tangential, l);
-                h.overlap = c.overlap.0[l];
                 self.state[t[l]] = c.state[l];
                 self.out[t[l]] = PairOut { force: lane_of(c.force, l), point: lane_of(c.point, l), rolling: lane_of(c.rolling, l), energy_i: 0.0, energy_j: 0.0 };
                 too_deep |= c.too_deep.0[l];
@@ -449,7 +448,7 @@ mod tests {
                 });
             }
             let tangential = if k % 2 == 0 { ZERO } else { g.vec(if k % 6 == 1 { 1e-3 } else { 1e-6 }) };
-            history.push(PairHistory { tangential, overlap: 1e-6 });
+            history.push(PairHistory { tangential });
         }
         (views, history)
     }

@@ -19,28 +19,29 @@ pub struct ContactHistory {
     pub tangential: Vec3,
     /// Elastic part of the EPSD rolling torque (N m), acting on the first body.
     pub rolling: Vec3,
-    /// Overlap at the last step (m).
+    /// Overlap at the last step (m); kept for wall contacts only (see [`PairHistory`]).
     pub overlap: f64,
 }
 
-/// What the neighbour list keeps of a sphere pair's [`ContactHistory`] in its main array: all
-/// but the EPSD rolling torque, which the list keeps apart and only while a law uses it (32 of
-/// the 56 bytes an entry for every other law).
+/// What the neighbour list keeps of a sphere pair's [`ContactHistory`] in its main array: the
+/// tangential displacement. The EPSD rolling torque is kept apart, and only while a law uses
+/// it; the overlap is the kinematics' own each step (no law reads it back), so it is not kept
+/// (24 of the 56 bytes an entry for every other law). A pair apart has a zero history; so may
+/// a touching one that has not yet moved sideways, which is the same thing to every law.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PairHistory {
     pub tangential: Vec3,
-    pub overlap: f64,
 }
 
 impl ContactHistory {
     #[inline]
     pub fn of_pair(h: PairHistory, rolling: Vec3) -> Self {
-        ContactHistory { tangential: h.tangential, rolling, overlap: h.overlap }
+        ContactHistory { tangential: h.tangential, rolling, overlap: 0.0 }
     }
 
     #[inline]
     pub fn pair_part(&self) -> PairHistory {
-        PairHistory { tangential: self.tangential, overlap: self.overlap }
+        PairHistory { tangential: self.tangential }
     }
 }
 

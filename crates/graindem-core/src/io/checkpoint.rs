@@ -9,8 +9,12 @@ use crate::error::SimError;
 use crate::simulation::Simulation;
 
 pub const FORMAT: &str = "graindem-checkpoint";
-/// Raised whenever the stored state changes shape; older files are refused with a message.
-pub const FORMAT_VERSION: u32 = 3;
+/// Raised whenever the stored state changes shape; files of other versions are refused with a
+/// message, except those in [`READABLE_VERSIONS`].
+pub const FORMAT_VERSION: u32 = 4;
+/// Versions this build reads: 3 differs from 4 only by a pair's overlap in the contact
+/// histories, which is no longer kept (and is ignored when read).
+pub const READABLE_VERSIONS: [u32; 2] = [3, FORMAT_VERSION];
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
@@ -44,9 +48,9 @@ pub fn load(path: &Path) -> Result<Simulation, SimError> {
     }
     let h: Header = ciborium::from_reader(&bytes[..])
         .map_err(|e| SimError::Io(format!("{}: not a graindem checkpoint ({e})", path.display())))?;
-    if h.format != FORMAT || h.format_version != FORMAT_VERSION {
+    if h.format != FORMAT || !READABLE_VERSIONS.contains(&h.format_version) {
         return Err(SimError::Io(format!(
-            "{}: format '{}' version {} (written by graindem {}) is not readable by graindem {} (expects '{FORMAT}' version {FORMAT_VERSION})",
+            "{}: format '{}' version {} (written by graindem {}) is not readable by graindem {} (expects '{FORMAT}' version {READABLE_VERSIONS:?})",
             path.display(),
             h.format,
             h.format_version,
@@ -70,4 +74,45 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
         f.sync_all().map_err(err)?;
     }
     std::fs::rename(&tmp, path).map_err(err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact::PairHistory;
+
+    #[test]
+    fn a_version_3_pair_history_loads_without_its_overlap() {
+        #[derive(Serialize)]
+        struct Version3 {
+            tangential: [f64; 3],
+            overlap: f64,
+        }
+        let mut bytes = Vec::new();
+        ciborium::into_writer(&Version3 { tangential: [1e-6, -2e-6, 3e-7], overlap: 4e-6 }, &mut bytes).unwrap();
+        let h: PairHistory = ciborium::from_reader(&bytes[..]).unwrap();
+        assert_eq!(h, PairHistory { tangential: [1e-6, -2e-6, 3e-7] });
+    }
+
+    #[test]
+    fn other_versions_are_refused_naming_the_versions() {
+        let dir = std::env::temp_dir().join(format!("graindem-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let sim = Simulation::new([0.0, 0.0, -9.81], 1).unwrap();
+        for (version, readable) in [(3, true), (FORMAT_VERSION, true), (2, false), (FORMAT_VERSION + 1, false)] {
+            let path = dir.join(format!("v{version}.ckpt"));
+            let ck = Checkpoint { format: FORMAT.into(), format_version: version, graindem_version: "0".into(), simulation: sim.clone() };
+            let mut bytes = Vec::new();
+            ciborium::into_writer(&ck, &mut bytes).unwrap();
+            write_atomic(&path, &bytes).unwrap();
+            match load(&path) {
+                Ok(_) => assert!(readable, "version {version} loaded"),
+                Err(e) => {
+                    let msg = e.to_string();
+                    assert!(!readable && msg.contains(&format!("version {version} ")) && msg.contains("[3, 4]"), "{msg}");
+                }
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
