@@ -44,6 +44,8 @@ pub(crate) struct Context<'a> {
     pub nmat: usize,
     /// Every material pair's law fits the pair loop's lanes ([`MaterialPair::fits_lanes`]).
     pub all_fit_lanes: bool,
+    /// Some material pair is breakable: contacts carry strain energy (else all of it is zero).
+    pub any_breakable: bool,
     pub dt: f64,
     pub pieces: LoopPieces,
     /// Overlap, as a fraction of the smaller radius, above which the run stops.
@@ -137,7 +139,7 @@ pub(crate) fn contact_forces(
         .enumerate()
         .map(|(p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega)))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
-            let mut sums = PartSums { force, torque, rolling, energy, b0, views: ctx.views, body };
+            let mut sums = PartSums { force, torque, rolling, energy, track_energy: ctx.any_breakable, b0, views: ctx.views, body };
             for k in 0..sums.force.len() {
                 sums.start(k, ctx.gravity, mass[b0 + k]);
             }
@@ -247,6 +249,8 @@ struct PartSums<'a> {
     /// Constant rolling torques, limited together at the end.
     rolling: &'a mut [Vec3],
     energy: &'a mut [f64],
+    /// Whether any contact has strain energy to add (it is zero for every unbreakable pair).
+    track_energy: bool,
     /// The part's first body, and what a pair's sphere tells of its body.
     b0: usize,
     views: &'a [SphereView],
@@ -300,7 +304,9 @@ impl PartSums<'_> {
         } else {
             axpy(torque, side, o.rolling);
         }
-        self.energy[k] += if side > 0.0 { o.energy_i } else { o.energy_j };
+        if self.track_energy {
+            self.energy[k] += if side > 0.0 { o.energy_i } else { o.energy_j };
+        }
     }
 }
 

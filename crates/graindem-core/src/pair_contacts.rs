@@ -463,7 +463,7 @@ mod tests {
         let (views, history) = touching_pairs(count);
         let owner: Vec<u32> = (0..count as u32).map(|k| 2 * k).collect();
         let partner: Vec<u32> = (0..count as u32).map(|k| 2 * k + 1).collect();
-        let ctx = |all_fit_lanes| Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes, gravity: ZERO, kick: None };
+        let ctx = |all_fit_lanes| Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes, any_breakable: false, gravity: ZERO, kick: None };
 
         // One at a time: the path of pairs whose law does not fit the lanes.
         let mut one = history.clone();

@@ -535,6 +535,7 @@ impl Simulation {
             table: &self.pair_table,
             nmat: self.materials.len(),
             all_fit_lanes: self.pair_table.iter().flatten().all(|m| m.fits_lanes()),
+            any_breakable: self.pair_table.iter().flatten().any(|m| m.breakable),
             dt: self.dt,
             pieces: self.pieces,
             max_overlap: self.max_overlap_fraction,
