@@ -13,7 +13,7 @@ use crate::neighbor::NeighborList;
 use crate::parallel::{split_mut, LoopPieces};
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
-use crate::wall_contacts::{sphere_walls, WallContact, WallScratch, WallStep};
+use crate::wall_contacts::{sphere_walls, SphereWallContacts, WallScratch, WallStep};
 
 /// The contact pass's per-body constant rolling torques and the scratch of its parts, kept
 /// from step to step for their capacity.
@@ -89,7 +89,7 @@ pub(crate) fn contact_forces(
     nl: &mut NeighborList,
     sc: &mut ContactScratch,
     ws: &WallStep,
-    wall_contacts: &mut [Vec<WallContact>],
+    wall_contacts: &mut [SphereWallContacts],
 ) -> (bool, bool) {
     let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces);
     let parts = cuts.len() - 1;
@@ -270,7 +270,7 @@ impl PartSums<'_> {
     /// the step dt (each alone may, and with several contacts the overshoots compound into a
     /// growing oscillation).
     #[inline]
-    fn finish(&mut self, k: usize, walls: &[Vec<WallContact>], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3) {
+    fn finish(&mut self, k: usize, walls: &[SphereWallContacts], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3) {
         let (force, torque, rolling, energy) = (&mut self.force[k], &mut self.torque[k], &mut self.rolling[k], &mut self.energy[k]);
         for c in walls.iter().flatten() {
             *force = add(*force, c.force);

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::breakage::{self, progeny, rng, BreakageEvent};
 use crate::contact::MaterialPair;
 use crate::forces::{self, ContactScratch};
-use crate::wall_contacts::{self, WallContact, WallStep};
+use crate::wall_contacts::{self, SphereWallContacts, WallStep};
 use crate::error::{check_finite_vec, check_range, SimError};
 use crate::geometry::{Wall, WallShape};
 use crate::integrate;
@@ -51,7 +51,7 @@ pub struct Simulation {
     pub particles: ParticleState,
     pub walls: Vec<Wall>,
     nlist: NeighborList,
-    wall_contacts: Vec<Vec<WallContact>>,
+    wall_contacts: Vec<SphereWallContacts>,
     /// Static walls within reach of each sphere until the next list rebuild (derived from the
     /// list's reference positions, so not stored in checkpoints).
     #[serde(skip)]
@@ -254,7 +254,7 @@ impl Simulation {
             }
         }
         for _ in 0..n_new {
-            self.wall_contacts.push(Vec::new());
+            self.wall_contacts.push(SphereWallContacts::new());
         }
         self.rebuild_requested = true;
         self.forces_valid = false;
@@ -739,7 +739,7 @@ impl Simulation {
         &self.materials
     }
 
-    pub fn wall_contacts(&self) -> &[Vec<WallContact>] {
+    pub fn wall_contacts(&self) -> &[SphereWallContacts] {
         &self.wall_contacts
     }
 

@@ -4,6 +4,7 @@
 //! ([`crate::forces::contact_forces`]).
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use thin_vec::ThinVec;
 
 use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, PairParams};
 use crate::forces::Context;
@@ -32,6 +33,10 @@ pub struct WallContact {
     pub energy: f64,
 }
 
+/// One sphere's wall contacts. Most spheres of a bed touch no wall: a thin vector is one
+/// pointer (8 of a vector's 24 bytes a sphere), its length and capacity kept with its items.
+pub type SphereWallContacts = ThinVec<WallContact>;
+
 /// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
 pub type WallMask = u64;
 
@@ -59,12 +64,12 @@ pub(crate) struct WallScratch {
     triangles: Vec<u32>,
     hits: Vec<WallHit>,
     /// The sphere's contacts of the last step, read for their history.
-    old: Vec<WallContact>,
+    old: SphereWallContacts,
 }
 
 /// The wall contacts of sphere `s` (view `v`), replacing its last step's in `contacts`.
 /// Returns true if an overlap is too deep.
-pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereView, contacts: &mut Vec<WallContact>, scratch: &mut WallScratch) -> bool {
+pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereView, contacts: &mut SphereWallContacts, scratch: &mut WallScratch) -> bool {
     let near = ws.near[s];
     if near == 0 && !ws.test_all {
         contacts.clear();
@@ -124,7 +129,7 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
 }
 
 /// The walls' loads: the reaction of each wall contact, added in sphere order.
-pub(crate) fn wall_loads(walls: &mut [Wall], wc: &[Vec<WallContact>]) {
+pub(crate) fn wall_loads(walls: &mut [Wall], wc: &[SphereWallContacts]) {
     for w in walls.iter_mut() {
         w.force = ZERO;
         w.torque = ZERO;
