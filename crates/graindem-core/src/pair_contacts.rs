@@ -498,4 +498,25 @@ mod tests {
         assert_eq!(pairs(&t), expected);
         assert_eq!(portable, one);
     }
+
+    #[test]
+    fn pairs_apart_lose_their_history_rolling_torque_included() {
+        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
+        let spring = Interaction::new(0.405, 0.322, 0.039, RollingModel::Epsd, 0.3).unwrap();
+        let table = vec![Some(MaterialPair::new(&wheat, &wheat, &spring))];
+        // Three pairs of spheres 1 mm apart: one with a tangential displacement, one with only
+        // an elastic rolling torque (it has rolled without sliding), one with no history.
+        let (mut views, _) = touching_pairs(3);
+        for k in 0..3 {
+            views[2 * k + 1].pos = add(views[2 * k].pos, [views[2 * k].radius + views[2 * k + 1].radius + 1e-3, 0.0, 0.0]);
+        }
+        let mut pair = vec![PairHistory { tangential: [1e-6, 0.0, -2e-7] }, PairHistory::default(), PairHistory::default()];
+        let mut rolling = vec![[0.0, 1e-7, 0.0], [3e-8, 0.0, 1e-8], ZERO];
+        let ctx = Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: false, gravity: ZERO, kick: None };
+        let mut t = Touching::default();
+        assert!(!t.compute(&ctx, Histories { pair: &mut pair, rolling: &mut rolling }, &[0, 2, 4], &[1, 3, 5], u32::MAX));
+        assert_eq!(t.pairs().count(), 0);
+        assert_eq!(pair, vec![PairHistory::default(); 3]);
+        assert_eq!(rolling, vec![ZERO; 3]);
+    }
 }
