@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::capacity::reserve_for;
-use crate::contact::PairHistory;
+use crate::contact::{has_history, PairHistory};
 #[cfg(doc)]
 use crate::contact::ContactHistory;
 use crate::math::*;
@@ -148,16 +148,16 @@ impl NeighborList {
         drop(grid); // before the list grows: its arrays would add to the rebuild's peak
         // The pairs with a history (those in contact), from the old list before it is rewritten.
         let keep_rolling = self.keep_rolling;
-        let has_history = |k: usize| self.history[k] != PairHistory::default() || (keep_rolling && self.rolling[k] != ZERO);
+        let with_history = |k: usize| has_history(&self.history[k], self.rolling.get(k));
         let carried = &mut self.carried;
         carried.pairs.clear();
         carried.rolling.clear();
-        let count = (0..self.partner.len()).filter(|&k| has_history(k)).count();
+        let count = (0..self.partner.len()).filter(|&k| with_history(k)).count();
         reserve_for(&mut carried.pairs, count);
         if keep_rolling {
             reserve_for(&mut carried.rolling, count);
         }
-        for k in (0..self.partner.len()).filter(|&k| has_history(k)) {
+        for k in (0..self.partner.len()).filter(|&k| with_history(k)) {
             carried.pairs.push((self.owner[k], self.partner[k], self.history[k]));
             if keep_rolling {
                 carried.rolling.push(self.rolling[k]);

@@ -9,7 +9,7 @@ use std::array::from_fn;
 
 use crate::contact::hertz_mindlin::normal_tangential;
 use crate::contact::rolling::constant_torque;
-use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, HertzMindlin, MaterialPair, PairHistory, PairParams};
+use crate::contact::{contact_force, has_history, strain_energy, ContactHistory, ContactKinematics, HertzMindlin, MaterialPair, PairHistory, PairParams};
 use crate::forces::Context;
 use crate::lanes::{LaneMask, Lanes, Real, WIDTH};
 use crate::material::RollingModel;
@@ -194,7 +194,7 @@ pub(crate) fn entry_contact(ctx: &Context, hist: &mut Histories, e: usize, out: 
     let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
     let cut = a.radius + b.radius;
     if norm2(sub(a.pos, b.pos)) >= cut * cut {
-        if hist.touched(e) {
+        if hist.has_history(e) {
             hist.set(e, &ContactHistory::default());
         }
         return PairState::Apart;
@@ -233,10 +233,10 @@ impl Histories<'_> {
         }
     }
 
-    /// Whether entry e has a history to reset once its spheres part.
+    /// Whether entry e has a history ([`has_history`]).
     #[inline(always)]
-    pub(crate) fn touched(&self, e: usize) -> bool {
-        self.pair[e].tangential != ZERO || self.rolling.get(e).is_some_and(|&r| r != ZERO)
+    pub(crate) fn has_history(&self, e: usize) -> bool {
+        has_history(&self.pair[e], self.rolling.get(e))
     }
 }
 
@@ -321,7 +321,7 @@ impl Touching {
 
     /// Finds the touching pairs of one run of the list (`owner`, `partner`, `history` of the
     /// same entries) and computes their contacts; pairs apart get their history reset (those
-    /// with one: [`Histories::touched`]). Entries whose partner is at or
+    /// with one: [`Histories::has_history`]). Entries whose partner is at or
     /// past `limit` are left alone (computed elsewhere). True if an overlap is too deep.
     pub(crate) fn compute(&mut self, ctx: &Context, mut history: Histories, owner: &[u32], partner: &[u32], limit: u32) -> bool {
         let len = history.pair.len();
@@ -343,7 +343,7 @@ impl Touching {
         }
         self.count = n;
         for &e in &self.parted[..m] {
-            if history.touched(e as usize) {
+            if history.has_history(e as usize) {
                 history.set(e as usize, &ContactHistory::default());
             }
         }

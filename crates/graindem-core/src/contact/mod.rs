@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 pub use hertz_mindlin::HertzMindlin;
 
 use crate::material::{Interaction, Material, RollingModel};
-use crate::math::{norm2, Vec3};
+use crate::math::{norm2, Vec3, ZERO};
 
 /// State a contact carries from step to step (and across neighbour-list rebuilds).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -31,6 +31,14 @@ pub struct ContactHistory {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PairHistory {
     pub tangential: Vec3,
+}
+
+/// Whether a list entry has a history to keep (at a rebuild) or to reset (once its spheres
+/// part): its tangential displacement, or its EPSD rolling torque (`rolling`, where the list
+/// keeps one).
+#[inline(always)]
+pub(crate) fn has_history(pair: &PairHistory, rolling: Option<&Vec3>) -> bool {
+    pair.tangential != ZERO || rolling.is_some_and(|r| *r != ZERO)
 }
 
 impl ContactHistory {
