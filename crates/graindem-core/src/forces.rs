@@ -3,14 +3,15 @@
 //! finishes its bodies (walls added in a fixed order, second half kick): `contact_forces`.
 //! Every sum is formed in an order that does not depend on the threads: bit-identical results
 //! whatever their number.
-use rayon::prelude::*;
+
+use crossbeam_utils::CachePadded;
 
 use crate::contact::{MaterialPair, PairHistory};
 use crate::pair_contacts::{entry_contact, Histories, PairOut, PairState, Touching, RUN};
 use crate::integrate;
 use crate::math::*;
 use crate::neighbor::NeighborList;
-use crate::parallel::{split_mut, LoopPieces};
+use crate::parallel::{split_mut, IntoParts, LoopPieces, Team};
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
 use crate::wall_contacts::{sphere_walls, SphereWallContacts, WallScratch, WallStep};
@@ -23,10 +24,13 @@ pub(crate) struct ContactScratch {
     /// [`PartSums::finish`]).
     rolling: Vec<Vec3>,
     /// Per part of the loop, its touching crossing entries (see [`contact_forces`]), in list order.
-    crossing: Vec<Vec<Crossing>>,
+    /// Each part's records are on cache lines of their own: threads write them in their
+    /// inner loops, and sharing a line with the next part's cost the two-thread pass ~6 %
+    /// (measured).
+    crossing: Vec<CachePadded<Vec<Crossing>>>,
     /// Scratch of each part, for its pairs and its spheres' walls.
-    touching: Vec<Touching>,
-    walls: Vec<WallScratch>,
+    touching: Vec<CachePadded<Touching>>,
+    walls: Vec<CachePadded<WallScratch>>,
 }
 
 /// A touching pair whose partner lies in a later part of the pair loop, computed first.
@@ -82,6 +86,7 @@ impl Context<'_> {
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // a phase of the step: kept apart so profiles show it
 pub(crate) fn contact_forces(
+    team: &Team,
     ctx: &Context,
     bodies: &mut Bodies,
     absorbed: &mut Vec<f64>,
@@ -91,7 +96,7 @@ pub(crate) fn contact_forces(
     ws: &WallStep,
     wall_contacts: &mut [SphereWallContacts],
 ) -> (bool, bool) {
-    let cuts = part_cuts(&nl.start, body, &bodies.first, rayon::current_num_threads(), ctx.pieces);
+    let cuts = part_cuts(&nl.start, body, &bodies.first, team.size(), ctx.pieces);
     let parts = cuts.len() - 1;
     if parts > 1 {
         nl.reverse_index(body);
@@ -103,16 +108,14 @@ pub(crate) fn contact_forces(
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
     // Each part starts its bodies' sums ([`PartSums::start`]) itself: no serial pass over them.
     sc.rolling.resize(mass.len(), ZERO);
-    sc.touching.resize_with(parts, Touching::default);
-    sc.walls.resize_with(parts, WallScratch::default);
-    sc.crossing.resize_with(parts, Vec::new);
-    sc.crossing.iter_mut().for_each(Vec::clear); // one part has none; a last step's are stale
+    sc.touching.resize_with(parts, Default::default);
+    sc.walls.resize_with(parts, Default::default);
+    sc.crossing.resize_with(parts, Default::default);
+    sc.crossing.iter_mut().for_each(|c| c.clear()); // one part has none; a last step's are stale
     let mut too_deep = false;
     if parts > 1 {
-        too_deep |= (split_histories(history, rolling, &entry_cuts), &mut sc.crossing)
-            .into_par_iter()
-            .enumerate()
-            .map(|(p, (mut h, crossing))| {
+        too_deep |= team
+            .map((split_histories(history, rolling, &entry_cuts), &mut sc.crossing).into_parts(), |p, (mut h, crossing)| {
                 let (first, limit) = (entry_cuts[p], cuts[p + 1] as u32);
                 let mut too_deep = false;
                 for k in 0..h.pair.len() {
@@ -127,17 +130,15 @@ pub(crate) fn contact_forces(
                 }
                 too_deep
             })
-            .reduce(|| false, |a, b| a || b);
+            .contains(&true);
     }
     let crossing = &sc.crossing;
     let pairs = (split_histories(history, rolling, &entry_cuts), &mut sc.touching);
     let walls = (split_mut(wall_contacts, &cuts), &mut sc.walls);
     let (f, t, r, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(&mut sc.rolling, &body_cuts), split_mut(absorbed, &body_cuts));
     let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
-    let (deep, non_finite) = (pairs, walls, (f, t, r, u), (v, l, w))
-        .into_par_iter()
-        .enumerate()
-        .map(|(p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega)))| {
+    let (deep, non_finite) = team
+        .map((pairs, walls, (f, t, r, u), (v, l, w)).into_parts(), |p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             let mut sums = PartSums { force, torque, rolling, energy, track_energy: ctx.any_breakable, b0, views: ctx.views, body };
             for k in 0..sums.force.len() {
@@ -193,7 +194,8 @@ pub(crate) fn contact_forces(
             }
             (too_deep, non_finite)
         })
-        .reduce(|| (false, false), |a, b| (a.0 || b.0, a.1 || b.1));
+        .into_iter()
+        .fold((false, false), |a, b| (a.0 || b.0, a.1 || b.1));
     (too_deep || deep, non_finite)
 }
 

@@ -17,7 +17,7 @@ use crate::io::vtk::VtkOutput;
 use crate::material::{Interaction, Material};
 use crate::math::*;
 use crate::neighbor::{CellGrid, NeighborList};
-use crate::parallel::LoopPieces;
+use crate::parallel::{LoopPieces, Team};
 use crate::shape::MassProperties;
 use crate::sphere_view::{self, SphereView};
 use crate::state::{move_in_place, BodySpec, ParticleState};
@@ -415,14 +415,14 @@ impl Simulation {
     /// Advance `steps` steps; `on_step` is called after each with the step count so far and may
     /// stop the run early by returning false.
     pub fn run(&mut self, steps: u64, on_step: impl FnMut(&Simulation, u64) -> bool + Send) -> Result<(), SimError> {
-        // The loop runs on a thread of the pool, so each step's parallel loops start inside it.
-        // Called from outside, every loop would otherwise hand its work to the pool and sleep
-        // until it is done: a wake-up and a sleep for every loop of every step, which took more
-        // than half the wall time of a 750-sphere run (measured).
-        rayon::scope(|_| self.run_steps(steps, on_step))
+        // The step's loops run on a team of the pool's size whose threads spin between loops
+        // ([`Team`]). The run itself is on a thread of the pool, so the list rebuild's loops
+        // start inside it: called from outside, each would hand its work to the pool and sleep
+        // until it is done (more than half the wall time of a 750-sphere run, measured).
+        rayon::scope(|_| self.run_steps(&Team::of_pool(), steps, on_step))
     }
 
-    fn run_steps(&mut self, steps: u64, mut on_step: impl FnMut(&Simulation, u64) -> bool) -> Result<(), SimError> {
+    fn run_steps(&mut self, team: &Team, steps: u64, mut on_step: impl FnMut(&Simulation, u64) -> bool) -> Result<(), SimError> {
         if self.particles.bodies.is_empty() {
             for _ in 0..steps {
                 self.advance_walls();
@@ -433,11 +433,11 @@ impl Simulation {
         }
         self.check_ready()?;
         if !self.forces_valid {
-            self.compute_forces(None)?;
+            self.compute_forces(team, None)?;
             self.forces_valid = true;
         }
         for k in 0..steps {
-            self.one_step()?;
+            self.one_step(team)?;
             self.write_output()?;
             if !on_step(self, k + 1) {
                 break;
@@ -462,12 +462,12 @@ impl Simulation {
         }
     }
 
-    fn one_step(&mut self) -> Result<(), SimError> {
+    fn one_step(&mut self, team: &Team) -> Result<(), SimError> {
         // The bodies' first half kick and drift happen in the force computation's first pass.
         self.advance_walls();
         self.time += self.dt;
         self.step += 1;
-        if self.compute_forces(Some(0.5 * self.dt))? {
+        if self.compute_forces(team, Some(0.5 * self.dt))? {
             return Err(self.non_finite_error());
         }
         if self.update_breakage() && self.dt_user && self.dt > self.rayleigh_time() {
@@ -521,14 +521,14 @@ impl Simulation {
     /// Forces and torques of the current state; with `kick = Some(h)` a velocity-Verlet step
     /// around them: each body first gets its half kick and drift, and its second half kick in
     /// the pass that sums its forces. Returns true if a body's state is no longer finite.
-    fn compute_forces(&mut self, kick: Option<f64>) -> Result<bool, SimError> {
+    fn compute_forces(&mut self, team: &Team, kick: Option<f64>) -> Result<bool, SimError> {
         let drift = kick.map(|h| sphere_view::Drift { half_kick: h, dt: self.dt });
         let (items, skin) = (self.pieces.items, self.skin);
-        let stale = sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift);
+        let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift);
         if stale || self.rebuild_requested {
             self.rebuild_list();
             // The rebuild may have reordered the spheres, or bodies changed before it.
-            sphere_view::refresh(&mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None);
+            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None);
         }
         let ctx = forces::Context {
             views: &self.views,
@@ -545,7 +545,7 @@ impl Simulation {
         let (b, s) = (&mut self.particles.bodies, &self.particles.spheres);
         let ws = WallStep::new(&self.walls, self.time, &self.wall_near);
         let (too_deep, non_finite) =
-            forces::contact_forces(&ctx, b, &mut self.absorbed, &s.body, &mut self.nlist, &mut self.contact_scratch, &ws, &mut self.wall_contacts);
+            forces::contact_forces(team, &ctx, b, &mut self.absorbed, &s.body, &mut self.nlist, &mut self.contact_scratch, &ws, &mut self.wall_contacts);
         if too_deep {
             return Err(self.overlap_error());
         }

@@ -1,11 +1,9 @@
 //! What a contact reads of a sphere and of its body, packed into one 128-byte record per sphere
 //! and refreshed once per step. The pair loop then loads two records per pair instead of some
 //! twenty values from separate arrays, each behind its own bounds check.
-use rayon::prelude::*;
-
 use crate::integrate::kick_drift_body;
 use crate::math::*;
-use crate::parallel::split_mut;
+use crate::parallel::{split_mut, IntoParts, Team};
 use crate::state::{Bodies, ParticleState};
 
 #[derive(Clone, Copy, Default)]
@@ -54,7 +52,8 @@ pub(crate) struct Drift {
 /// mass, inertia and material change only with the bodies themselves (added, broken, reordered),
 /// which always requests a list rebuild, and the refresh after a rebuild passes `all = true`.
 /// Views not yet sized to the spheres (a restored checkpoint) are refreshed in full anyway.
-pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool, drift: Option<Drift>) -> bool {
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool, drift: Option<Drift>) -> bool {
     let n = state.spheres.pos.len();
     let all = all || views.len() != n;
     views.resize(n, SphereView::default());
@@ -63,46 +62,43 @@ pub(crate) fn refresh(state: &mut ParticleState, views: &mut Vec<SphereView>, re
     // Parts of whole bodies (a body's spheres are consecutive, in body order), one per thread
     // when there are enough bodies.
     let nb = state.bodies.len();
-    let parts = rayon::current_num_threads().min(nb / items.max(1)).max(1);
+    let parts = team.size().min(nb / items.max(1)).max(1);
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, first, material, .. } = &mut state.bodies;
     let body_cuts: Vec<usize> = (0..=parts).map(|p| nb * p / parts).collect();
     let sphere_cuts: Vec<usize> = body_cuts.iter().map(|&b| if b < nb { first[b] as usize } else { n }).collect();
     let s = &mut state.spheres;
     let moving = (split_mut(pos, &body_cuts), split_mut(vel, &body_cuts), split_mut(orient, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
     let spheres = (split_mut(&mut s.pos, &sphere_cuts), split_mut(views, &sphere_cuts));
-    (moving, spheres)
-        .into_par_iter()
-        .enumerate()
-        .map(|(p, ((x, v, q, l, w), (sphere_pos, sphere_views)))| {
-            let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
-            let mut stale = count_changed;
-            for k in 0..x.len() {
-                let i = b0 + k;
-                if let Some(d) = drift {
-                    kick_drift_body(&mut x[k], &mut v[k], &mut q[k], &mut l[k], &mut w[k], inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
-                }
-                for sk in first[i] as usize..(first[i] + count[i]) as usize {
-                    let (p, view) = (&mut sphere_pos[sk - s0], &mut sphere_views[sk - s0]);
-                    *p = world_position(x[k], q[k], s.offset[sk]);
-                    if all {
-                        *view = SphereView {
-                            pos: *p,
-                            radius: s.radius[sk],
-                            centre: x[k],
-                            inv_mass: 1.0 / mass[i],
-                            vel: v[k],
-                            inv_inertia: 1.0 / crate::forces::min3(inertia[i]),
-                            omega: w[k],
-                            material: material[i],
-                            single: count[i] == 1,
-                        };
-                    } else {
-                        (view.pos, view.centre, view.vel, view.omega) = (*p, x[k], v[k], w[k]);
-                    }
-                    stale |= !count_changed && norm2(sub(*p, ref_pos[sk])) > lim2;
-                }
+    team.map((moving, spheres).into_parts(), |p, ((x, v, q, l, w), (sphere_pos, sphere_views))| {
+        let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
+        let mut stale = count_changed;
+        for k in 0..x.len() {
+            let i = b0 + k;
+            if let Some(d) = drift {
+                kick_drift_body(&mut x[k], &mut v[k], &mut q[k], &mut l[k], &mut w[k], inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
             }
-            stale
-        })
-        .reduce(|| count_changed, |a, c| a || c)
+            for sk in first[i] as usize..(first[i] + count[i]) as usize {
+                let (p, view) = (&mut sphere_pos[sk - s0], &mut sphere_views[sk - s0]);
+                *p = world_position(x[k], q[k], s.offset[sk]);
+                if all {
+                    *view = SphereView {
+                        pos: *p,
+                        radius: s.radius[sk],
+                        centre: x[k],
+                        inv_mass: 1.0 / mass[i],
+                        vel: v[k],
+                        inv_inertia: 1.0 / crate::forces::min3(inertia[i]),
+                        omega: w[k],
+                        material: material[i],
+                        single: count[i] == 1,
+                    };
+                } else {
+                    (view.pos, view.centre, view.vel, view.omega) = (*p, x[k], v[k], w[k]);
+                }
+                stale |= !count_changed && norm2(sub(*p, ref_pos[sk])) > lim2;
+            }
+        }
+        stale
+    })
+    .contains(&true)
 }
