@@ -23,7 +23,7 @@ pub(crate) struct ContactScratch {
     /// Each body's constant rolling torques, summed apart from its other torques (see
     /// [`PartSums::finish`]).
     rolling: Vec<Vec3>,
-    /// Per part of the loop, its touching crossing entries (see [`contact_forces`]), in list order.
+    /// Per share of the crossing entries (see [`contact_forces`]), its touching ones in list order.
     /// Each part's records are on cache lines of their own: threads write them in their
     /// inner loops, and sharing a line with the next part's cost the two-thread pass ~6 %
     /// (measured).
@@ -71,8 +71,8 @@ impl Context<'_> {
 /// records are stored except for the few pairs that cross between parts.
 ///
 /// Threads share the loop as parts: runs of whole bodies with about equal shares of the list.
-/// An entry whose partner lies in a later part (a crossing entry) is computed first, all parts
-/// at once, and the touching ones stored. Each part then starts its bodies' sums with the
+/// An entry whose partner lies in a later part (a crossing entry) is computed first, the
+/// threads taking equal shares of them, and the touching ones stored. Each part then starts its bodies' sums with the
 /// crossing entries of earlier parts that name them (in list order they come first: their
 /// owners are lower) and walks its own entries in list order, its crossing ones among them. Every
 /// body so sees the same additions in the same order however many parts there are: the result
@@ -100,8 +100,9 @@ pub(crate) fn contact_forces(
     let parts = cuts.len() - 1;
     if parts > 1 {
         nl.reverse_index(body);
+        nl.make_crossing(&cuts);
     }
-    let NeighborList { owner, partner, history, rolling, start, rstart, rslot, .. } = nl;
+    let NeighborList { owner, partner, history, rolling, start, rstart, rslot, crossing: crossing_entries, .. } = nl;
     let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     absorbed.resize(bodies.len(), 0.0);
@@ -110,22 +111,26 @@ pub(crate) fn contact_forces(
     sc.rolling.resize(mass.len(), ZERO);
     sc.touching.resize_with(parts, Default::default);
     sc.walls.resize_with(parts, Default::default);
-    sc.crossing.resize_with(parts, Default::default);
-    sc.crossing.iter_mut().for_each(|c| c.clear()); // one part has none; a last step's are stale
+    // The crossing entries in equal shares, one per part (whatever part owns them), each share
+    // with the run of histories from its first entry to the next share's.
+    let shares = if parts > 1 { parts } else { 0 };
+    let share_start = |c: usize| c * crossing_entries.len() / shares;
+    let share_of = |c: usize| crossing_entries[share_start(c)..share_start(c + 1)].iter();
+    // An empty share's run of histories is empty: it starts where the next share's does.
+    let share_cuts: Vec<usize> =
+        (0..=shares).map(|c| if c == 0 { 0 } else { crossing_entries.get(share_start(c)).map_or(history.len(), |&e| e as usize) }).collect();
+    sc.crossing.resize_with(shares, Default::default);
+    sc.crossing.iter_mut().for_each(|c| c.clear()); // a last step's are stale
     let mut too_deep = false;
-    if parts > 1 {
+    if shares > 0 {
         too_deep |= team
-            .map((split_histories(history, rolling, &entry_cuts), &mut sc.crossing).into_parts(), |p, (mut h, crossing)| {
-                let (first, limit) = (entry_cuts[p], cuts[p + 1] as u32);
+            .map((split_histories(history, rolling, &share_cuts), &mut sc.crossing).into_parts(), |c, (mut h, crossing)| {
                 let mut too_deep = false;
-                for k in 0..h.pair.len() {
-                    let (i, j) = (owner[first + k], partner[first + k]);
-                    if j >= limit {
-                        let mut out = PairOut::default();
-                        let state = entry_contact(ctx, &mut h, k, &mut out, i, j, &mut too_deep);
-                        if state != PairState::Apart {
-                            crossing.push(Crossing { entry: (first + k) as u32, state, out });
-                        }
+                for &e in share_of(c) {
+                    let (e, mut out) = (e as usize, PairOut::default());
+                    let state = entry_contact(ctx, &mut h, e - share_cuts[c], &mut out, owner[e], partner[e], &mut too_deep);
+                    if state != PairState::Apart {
+                        crossing.push(Crossing { entry: e as u32, state, out });
                     }
                 }
                 too_deep
@@ -156,7 +161,7 @@ pub(crate) fn contact_forces(
                     let spheres = first[bi] as usize..(first[bi] + count[bi]) as usize;
                     let slots = &rslot[rstart[spheres.start] as usize..rstart[spheres.end] as usize];
                     for &k in slots.iter().take_while(|&&k| (k as usize) < entries.start) {
-                        let from = &crossing[entry_cuts.partition_point(|&c| c <= k as usize) - 1];
+                        let from = &crossing[share_cuts.partition_point(|&c| c <= k as usize) - 1];
                         if let Ok(x) = from.binary_search_by_key(&k, |c| c.entry) {
                             sums.add_pair(from[x].state, &from[x].out, partner[k as usize], -1.0);
                         }
@@ -164,7 +169,7 @@ pub(crate) fn contact_forces(
                 }
             }
             // Then the part's own entries in list order, its crossing ones among them.
-            let mut own = crossing[p].iter().peekable();
+            let mut own = crossing.iter().flat_map(|c| c.iter()).skip_while(|c| (c.entry as usize) < entries.start).take_while(|c| (c.entry as usize) < entries.end).peekable();
             for lo in (0..entries.len()).step_by(RUN) {
                 let local = lo..(lo + RUN).min(entries.len());
                 let base = entries.start + lo;

@@ -34,6 +34,12 @@ pub struct NeighborList {
     /// `rstart` and `rslot` are those of this list.
     #[serde(skip)]
     reverse_made: bool,
+    /// The entries whose partner lies in a later part of the pair loop, ascending, for the
+    /// parts (first spheres) in `crossing_cuts`; made on demand ([`NeighborList::make_crossing`]).
+    #[serde(skip)]
+    pub(crate) crossing: Vec<u32>,
+    #[serde(skip)]
+    crossing_cuts: Vec<usize>,
     /// Sphere positions when the list was built.
     pub ref_pos: Vec<Vec3>,
     pub builds: u64,
@@ -100,6 +106,21 @@ impl NeighborList {
         }
         self.sort_body_runs(body);
         self.reverse_made = true;
+    }
+
+    /// Makes `crossing`: the entries whose partner lies in a later part than their owner, the
+    /// parts starting at the spheres `cuts` (first 0, last the sphere count). Kept until the
+    /// next build: the parts of one list are the same from step to step.
+    pub(crate) fn make_crossing(&mut self, cuts: &[usize]) {
+        if self.crossing_cuts != cuts {
+            self.crossing.clear();
+            for w in cuts.windows(2) {
+                let entries = self.start[w[0]] as usize..self.start[w[1]] as usize;
+                self.crossing.extend(entries.filter(|&e| self.partner[e] as usize >= w[1]).map(|e| e as u32));
+            }
+            self.crossing_cuts.clear();
+            self.crossing_cuts.extend_from_slice(cuts);
+        }
     }
 
     /// Puts the partner slots of each body's spheres (consecutive spheres with the same `body`)
@@ -212,6 +233,7 @@ impl NeighborList {
             }
         }
         self.reverse_made = false;
+        self.crossing_cuts.clear();
         self.ref_pos.clear();
         reserve_for(&mut self.ref_pos, n);
         self.ref_pos.extend_from_slice(pos);
