@@ -99,10 +99,9 @@ pub(crate) fn contact_forces(
     let cuts = part_cuts(&nl.start, body, &bodies.first, team.size(), ctx.pieces);
     let parts = cuts.len() - 1;
     if parts > 1 {
-        nl.reverse_index(body);
         nl.make_crossing(&cuts);
     }
-    let NeighborList { owner, partner, history, rolling, start, rstart, rslot, crossing: crossing_entries, .. } = nl;
+    let NeighborList { owner, partner, history, rolling, start, crossing: crossing_entries, .. } = nl;
     let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     absorbed.resize(bodies.len(), 0.0);
@@ -154,22 +153,18 @@ pub(crate) fn contact_forces(
                 let s = cuts[p] + k;
                 too_deep |= sphere_walls(ctx, ws, s, &ctx.views[s], contacts, scratch);
             }
-            // Crossing entries of earlier parts that name this part's bodies: a body's partner
-            // slots are one ascending run, so those are its first slots.
-            if p > 0 {
-                for bi in b0..body_cuts[p + 1] {
-                    let spheres = first[bi] as usize..(first[bi] + count[bi]) as usize;
-                    let slots = &rslot[rstart[spheres.start] as usize..rstart[spheres.end] as usize];
-                    for &k in slots.iter().take_while(|&&k| (k as usize) < entries.start) {
-                        let from = &crossing[share_cuts.partition_point(|&c| c <= k as usize) - 1];
-                        if let Ok(x) = from.binary_search_by_key(&k, |c| c.entry) {
-                            sums.add_pair(from[x].state, &from[x].out, partner[k as usize], -1.0);
-                        }
-                    }
+            // First the crossing entries of earlier parts that name this part's spheres, in list
+            // order: with one part, too, they come before any of the part's own entries.
+            let mut crossing = crossing.iter().flat_map(|c| c.iter()).peekable();
+            let spheres = cuts[p] as u32..limit;
+            while let Some(c) = crossing.next_if(|c| (c.entry as usize) < entries.start) {
+                let j = partner[c.entry as usize];
+                if spheres.contains(&j) {
+                    sums.add_pair(c.state, &c.out, j, -1.0);
                 }
             }
             // Then the part's own entries in list order, its crossing ones among them.
-            let mut own = crossing.iter().flat_map(|c| c.iter()).skip_while(|c| (c.entry as usize) < entries.start).take_while(|c| (c.entry as usize) < entries.end).peekable();
+            let mut own = crossing.take_while(|c| (c.entry as usize) < entries.end).peekable();
             for lo in (0..entries.len()).step_by(RUN) {
                 let local = lo..(lo + RUN).min(entries.len());
                 let base = entries.start + lo;

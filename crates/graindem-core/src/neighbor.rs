@@ -22,11 +22,9 @@ pub struct NeighborList {
     pub rolling: Vec<Vec3>,
     /// Set through [`NeighborList::set_keep_rolling`], which sizes `rolling` with it.
     keep_rolling: bool,
-    /// For each sphere j, the pair slots whose partner is j (the pair loop's parts find the
-    /// crossing pairs of earlier parts through them); the spheres of one body (consecutive, the
-    /// same `body`) share one ascending run `rstart[first]..rstart[first + count]`, so a body's
-    /// partner entries are in list order. Made on demand ([`NeighborList::reverse_index`]):
-    /// a run on one thread never needs it (1.4 MB of a 50 000-sphere bed's peak, measured).
+    /// For each sphere j, the pair slots whose partner is j, `rslot[rstart[j]..rstart[j + 1]]`
+    /// (a breaking body finds the spheres near it through them). Made on demand
+    /// ([`NeighborList::reverse_index`]): most runs never need it.
     #[serde(skip)]
     pub rstart: Vec<u32>,
     #[serde(skip)]
@@ -80,7 +78,7 @@ impl NeighborList {
     }
 
     /// Makes the reverse index (`rstart`, `rslot`) of this list, unless it is made already.
-    pub(crate) fn reverse_index(&mut self, body: &[u32]) {
+    pub(crate) fn reverse_index(&mut self) {
         if self.reverse_made {
             return;
         }
@@ -104,7 +102,6 @@ impl NeighborList {
             rslot[fill[j as usize] as usize] = k as u32;
             fill[j as usize] += 1;
         }
-        self.sort_body_runs(body);
         self.reverse_made = true;
     }
 
@@ -120,20 +117,6 @@ impl NeighborList {
             }
             self.crossing_cuts.clear();
             self.crossing_cuts.extend_from_slice(cuts);
-        }
-    }
-
-    /// Puts the partner slots of each body's spheres (consecutive spheres with the same `body`)
-    /// in one ascending run.
-    fn sort_body_runs(&mut self, body: &[u32]) {
-        let n = body.len().min(self.rstart.len().saturating_sub(1));
-        let mut s = 0;
-        while s < n {
-            let e = s + body[s..n].iter().take_while(|&&b| b == body[s]).count();
-            if e - s > 1 {
-                self.rslot[self.rstart[s] as usize..self.rstart[e] as usize].sort_unstable();
-            }
-            s = e;
         }
     }
 

@@ -612,7 +612,7 @@ impl Simulation {
             let parent: Vec<(Vec3, f64)> = own.iter().map(|&k| (s.pos[k], s.radius[k])).collect();
             // Spheres near the parent: its neighbour-list partners, both directions.
             let mut near: Vec<usize> = Vec::new();
-            self.nlist.reverse_index(&s.body);
+            self.nlist.reverse_index();
             for &k in &own {
                 let nl = &self.nlist;
                 near.extend(nl.partner[nl.start[k] as usize..nl.start[k + 1] as usize].iter().map(|&j| j as usize));
