@@ -1,8 +1,9 @@
 //! Profiling harness: continue a checkpoint for a number of steps and print the throughput.
 //! `cargo run --release -p graindem-core --example run_checkpoint -- BED.ckpt STEPS THREADS [--hash]`
 //! (under `perf record` or `valgrind --tool=callgrind` to see where the time goes). `--hash`
-//! also prints a hash (FNV-1a) of every body's position, spin and velocity bits at the end, to
-//! check that an engine change, or a thread count, leaves the results bit for bit the same.
+//! also prints a hash (FNV-1a) of every body's position, spin and velocity bits at the end, and
+//! one of the walls' loads, to check that an engine change, or a thread count, leaves the
+//! results bit for bit the same.
 use std::time::Instant;
 
 fn main() {
@@ -36,5 +37,12 @@ fn main() {
             }
         }
         println!("state hash {hash:016x}");
+        let mut walls: u64 = 0xcbf2_9ce4_8422_2325;
+        for w in &sim.walls {
+            for x in w.force.iter().chain(&w.torque) {
+                walls = (walls ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        println!("wall load hash {walls:016x}");
     }
 }
