@@ -3,7 +3,8 @@
 //! (under `perf record` or `valgrind --tool=callgrind` to see where the time goes). `--hash`
 //! also prints a hash (FNV-1a) of every body's position, spin and velocity bits at the end, and
 //! one of the walls' loads, to check that an engine change, or a thread count, leaves the
-//! results bit for bit the same.
+//! results bit for bit the same. `PIECES=PAIRS,ITEMS` in the environment sets the loops'
+//! smallest pieces (`LoopPieces`).
 use std::time::Instant;
 
 fn main() {
@@ -15,6 +16,10 @@ fn main() {
     let mut sim = graindem_core::io::checkpoint::load(std::path::Path::new(&args[1])).expect("checkpoint");
     let steps: u64 = args[2].parse().expect("STEPS");
     let threads: usize = args[3].parse().expect("THREADS");
+    if let Ok(p) = std::env::var("PIECES") {
+        let v: Vec<usize> = p.split(',').map(|x| x.parse().expect("PIECES=PAIRS,ITEMS")).collect();
+        sim.pieces = graindem_core::parallel::LoopPieces { pairs: v[0], items: v[1] };
+    }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     let n = sim.particles.spheres.pos.len();
     let t = Instant::now();
