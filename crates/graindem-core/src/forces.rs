@@ -106,6 +106,8 @@ pub(crate) fn contact_forces(
     let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     absorbed.resize(bodies.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
+    // What the parts read, as slices the closures hold themselves (see [`crate::sphere_view::refresh`]).
+    let (owner, partner, mass, pos, first, count, inertia, orient) = (&owner[..], &partner[..], &mass[..], &pos[..], &first[..], &count[..], &inertia[..], &orient[..]);
     // Each part starts its bodies' sums ([`PartSums::start`]) itself: no serial pass over them.
     sc.rolling.resize(mass.len(), ZERO);
     sc.touching.resize_with(parts, Default::default);
@@ -142,7 +144,7 @@ pub(crate) fn contact_forces(
     let (f, t, r, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(&mut sc.rolling, &body_cuts), split_mut(absorbed, &body_cuts));
     let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
     let (deep, non_finite) = team
-        .map((pairs, walls, (f, t, r, u), (v, l, w)).into_parts(), |p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega))| {
+        .map((pairs, walls, (f, t, r, u), (v, l, w)).into_parts(), move |p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega))| {
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             let mut sums = PartSums { force, torque, rolling, energy, track_energy: ctx.any_breakable, b0, views: ctx.views, body };
             for k in 0..sums.force.len() {
@@ -164,21 +166,24 @@ pub(crate) fn contact_forces(
                 }
             }
             // Then the part's own entries in list order, its crossing ones among them.
-            let mut own = crossing.take_while(|c| (c.entry as usize) < entries.end).peekable();
+            // The next of them is held apart, so that a pair tests one option and one number.
+            let mut own = crossing.take_while(|c| (c.entry as usize) < entries.end);
+            let mut next = own.next();
             for lo in (0..entries.len()).step_by(RUN) {
                 let local = lo..(lo + RUN).min(entries.len());
                 let base = entries.start + lo;
                 let (owner_run, partner_run) = (&owner[base..base + local.len()], &partner[base..base + local.len()]);
                 too_deep |= t.compute(ctx, h.run(local), owner_run, partner_run, limit);
                 for (e, state, o) in t.pairs() {
-                    while let Some(c) = own.next_if(|c| (c.entry as usize) < base + e) {
+                    while let Some(c) = next.filter(|c| (c.entry as usize) < base + e) {
                         sums.add_pair(c.state, &c.out, owner[c.entry as usize], 1.0);
+                        next = own.next();
                     }
                     sums.add_pair(state, o, owner_run[e], 1.0);
                     sums.add_pair(state, o, partner_run[e], -1.0);
                 }
             }
-            for c in own {
+            for c in next.into_iter().chain(own) {
                 sums.add_pair(c.state, &c.out, owner[c.entry as usize], 1.0);
             }
             // The part's bodies now have all their pairs: finish them.

@@ -69,7 +69,12 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
     let s = &mut state.spheres;
     let moving = (split_mut(pos, &body_cuts), split_mut(vel, &body_cuts), split_mut(orient, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
     let spheres = (split_mut(&mut s.pos, &sphere_cuts), split_mut(views, &sphere_cuts));
-    team.map((moving, spheres).into_parts(), |p, ((x, v, q, l, w), (sphere_pos, sphere_views))| {
+    // What the parts read, as slices held by the closure itself: reached through references to
+    // the vectors, each read would be reloaded after every write of the loop (the closure is
+    // not inlined where it is also handed to the team: +46 instructions a sphere-step, measured).
+    let (inertia, count, force, torque, mass, first, material) = (&inertia[..], &count[..], &force[..], &torque[..], &mass[..], &first[..], &material[..]);
+    let (offset, radius) = (&s.offset[..], &s.radius[..]);
+    team.map((moving, spheres).into_parts(), move |p, ((x, v, q, l, w), (sphere_pos, sphere_views))| {
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
         let mut stale = count_changed;
         for k in 0..x.len() {
@@ -79,11 +84,11 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
             }
             for sk in first[i] as usize..(first[i] + count[i]) as usize {
                 let (p, view) = (&mut sphere_pos[sk - s0], &mut sphere_views[sk - s0]);
-                *p = world_position(x[k], q[k], s.offset[sk]);
+                *p = world_position(x[k], q[k], offset[sk]);
                 if all {
                     *view = SphereView {
                         pos: *p,
-                        radius: s.radius[sk],
+                        radius: radius[sk],
                         centre: x[k],
                         inv_mass: 1.0 / mass[i],
                         vel: v[k],
