@@ -24,9 +24,9 @@ pub(crate) struct ContactScratch {
     /// [`PartSums::finish`]).
     rolling: Vec<Vec3>,
     /// Per share of the crossing entries (see [`contact_forces`]), its touching ones in list order.
-    /// Each part's records are on cache lines of their own: threads write them in their
-    /// inner loops, and sharing a line with the next part's cost the two-thread pass ~6 %
-    /// (measured).
+    /// Each share's and each part's records are on cache lines of their own: threads write them
+    /// in their inner loops, and sharing a line with the next part's cost the two-thread pass
+    /// ~6 % (measured).
     crossing: Vec<CachePadded<Vec<Crossing>>>,
     /// Scratch of each part, for its pairs and its spheres' walls.
     touching: Vec<CachePadded<Touching>>,
@@ -72,11 +72,11 @@ impl Context<'_> {
 ///
 /// Threads share the loop as parts: runs of whole bodies with about equal shares of the list.
 /// An entry whose partner lies in a later part (a crossing entry) is computed first, the
-/// threads taking equal shares of them, and the touching ones stored. Each part then starts its bodies' sums with the
-/// crossing entries of earlier parts that name them (in list order they come first: their
-/// owners are lower) and walks its own entries in list order, its crossing ones among them. Every
-/// body so sees the same additions in the same order however many parts there are: the result
-/// is bit-identical whatever the number of threads.
+/// threads taking equal shares of them, and the touching ones stored. Each part then starts its
+/// bodies' sums with the crossing entries of earlier parts that name them (in list order they
+/// come first: their owners are lower) and walks its own entries in list order, its crossing
+/// ones among them. Every body so sees the same additions in the same order however many parts
+/// there are: the result is bit-identical whatever the number of threads.
 ///
 /// Each part also computes the wall contacts of its spheres first (`ws`, into `wall_contacts`)
 /// and, its bodies' sums then being complete, finishes its bodies ([`PartSums::finish`]: walls

@@ -309,6 +309,29 @@ impl CellGrid {
 mod tests {
     use super::*;
 
+    /// The crossing entries are those whose partner lies in a later part, for the parts asked,
+    /// and a rebuild (or other parts) makes them anew.
+    #[test]
+    fn crossing_entries_follow_the_parts_and_the_list() {
+        // A row of touching spheres: entries 0-1, 1-2, ..., 4-5.
+        let mut pos: Vec<Vec3> = (0..6).map(|k| [1.9 * k as f64, 0.0, 0.0]).collect();
+        let (radius, body): (Vec<f64>, Vec<u32>) = ((0..6).map(|_| 1.0).collect(), (0..6).collect());
+        let mut nl = NeighborList::default();
+        nl.rebuild(&pos, &radius, &body, 0.2, None);
+        assert_eq!(nl.partner, vec![1, 2, 3, 4, 5]);
+        nl.make_crossing(&[0, 2, 6]);
+        assert_eq!(nl.crossing, vec![1]); // 1-2
+        nl.make_crossing(&[0, 2, 4, 6]);
+        assert_eq!(nl.crossing, vec![1, 3]); // 1-2 and 3-4
+        // Sphere 3 leaves the row: the list loses 2-3 and 3-4, and the parts' crossing entry
+        // 3-4 goes with it.
+        pos[3] = [0.0, 50.0, 0.0];
+        nl.rebuild(&pos, &radius, &body, 0.2, None);
+        assert_eq!(nl.partner, vec![1, 2, 5]);
+        nl.make_crossing(&[0, 2, 4, 6]);
+        assert_eq!(nl.crossing, vec![1]);
+    }
+
     /// A rebuild after the spheres were reordered keeps each pair's history and rolling torque
     /// with that pair, and resets what came out of range.
     #[test]
