@@ -66,8 +66,8 @@ struct Job {
     parts: usize,
 }
 
-// SAFETY: the closure behind the pointer is Sync, and `Team::map` does not return (nor unwind)
-// before every member that took the job has left it (`Shared::inside`).
+// SAFETY: the closure behind the pointer is Sync, and `Team::map` does not return (nor unwind:
+// its `Withdraw` guard) before every member that took the job has left it (`Shared::inside`).
 unsafe impl Send for Job {}
 
 struct Shared {
@@ -124,7 +124,17 @@ impl Team {
             let piece = lock(&slots[p]).0.take().expect("a part runs once");
             match panic::catch_unwind(AssertUnwindSafe(|| f(p, piece))) {
                 Ok(r) => lock(&slots[p]).1 = Some(r),
-                Err(e) => *lock(&panicked) = Some(e),
+                Err(e) => {
+                    // The first panic is raised; a later one's payload is dropped here, and
+                    // its drop may panic too.
+                    let mut first = lock(&panicked);
+                    if first.is_none() {
+                        *first = Some(e);
+                    } else {
+                        drop(first);
+                        let _ = panic::catch_unwind(AssertUnwindSafe(move || drop(e)));
+                    }
+                }
             }
         };
         let call_ref: &(dyn Fn(usize) + Sync) = &call;
@@ -132,13 +142,16 @@ impl Team {
         // before this function returns.
         let call_ptr = unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), &'static (dyn Fn(usize) + Sync)>(call_ref) };
         self.shared.publish(Job { call: call_ptr, parts });
+        // Withdrawn however this function is left: declared after the closure and what it
+        // reads, the guard is dropped before them.
+        let withdraw = Withdraw(&self.shared);
         for p in (0..parts).step_by(self.size) {
             call(p);
         }
         for p in 0..parts {
             call(p); // parts whose members have not started on them
         }
-        self.shared.withdraw();
+        drop(withdraw);
         if let Some(e) = lock(&panicked).take() {
             panic::resume_unwind(e);
         }
@@ -207,11 +220,11 @@ impl Shared {
                 self.inside.fetch_add(1, Ordering::AcqRel);
                 job
             };
+            let _leave = Leave(&self.inside); // also if a part's call unwinds
             for p in (member..job.parts).step_by(size) {
                 // SAFETY: the job stays valid while this member is inside it (see `Job`).
                 unsafe { (*job.call)(p) };
             }
-            self.inside.fetch_sub(1, Ordering::AcqRel);
         }
     }
 
@@ -241,6 +254,24 @@ impl Shared {
         };
         self.sleepers.fetch_sub(1, Ordering::SeqCst);
         e
+    }
+}
+
+/// Withdraws the job of [`Team::map`] when dropped.
+struct Withdraw<'a>(&'a Shared);
+
+impl Drop for Withdraw<'_> {
+    fn drop(&mut self) {
+        self.0.withdraw();
+    }
+}
+
+/// A member leaving the job when dropped.
+struct Leave<'a>(&'a AtomicUsize);
+
+impl Drop for Leave<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::AcqRel);
     }
 }
 
@@ -346,6 +377,28 @@ mod tests {
             let msg = r.expect_err("the panic is raised").downcast::<String>().unwrap();
             assert_eq!(*msg, format!("part {bad} fails"));
             assert_eq!(team.map(vec![5, 6], |_, x| x * 2), vec![10, 12]);
+        }
+    }
+
+    #[test]
+    fn payloads_whose_drop_panics_neither_hang_nor_outlive_the_loop() {
+        // Every part panics with a payload whose drop panics: one is raised, the others are
+        // dropped inside the loop, on the caller or on a member (which before left the loop
+        // unwinding past its members, or a member inside it for ever).
+        struct Bomb(bool);
+        impl Drop for Bomb {
+            fn drop(&mut self) {
+                if self.0 {
+                    panic!("payload dropped");
+                }
+            }
+        }
+        let team = Team::new(3);
+        for _ in 0..20 {
+            let r = panic::catch_unwind(AssertUnwindSafe(|| team.map(vec![0, 1, 2], |_, _: i32| -> i32 { panic::panic_any(Bomb(true)) })));
+            let mut payload = r.expect_err("a part's panic is raised");
+            payload.downcast_mut::<Bomb>().expect("the payload is a part's").0 = false;
+            assert_eq!(team.map(vec![1, 2, 3], |_, x| x), vec![1, 2, 3]);
         }
     }
 
