@@ -17,8 +17,9 @@ fn main() {
     let steps: u64 = args[2].parse().expect("STEPS");
     let threads: usize = args[3].parse().expect("THREADS");
     if let Ok(p) = std::env::var("PIECES") {
-        let v: Vec<usize> = p.split(',').map(|x| x.parse().expect("PIECES=PAIRS,ITEMS")).collect();
-        sim.pieces = graindem_core::parallel::LoopPieces { pairs: v[0], items: v[1] };
+        let v: Vec<usize> = p.split(',').filter_map(|x| x.parse().ok()).filter(|&x| x >= 1).collect();
+        let [pairs, items] = v[..] else { panic!("PIECES = {p:?} must be two integers >= 1: PAIRS,ITEMS") };
+        sim.pieces = graindem_core::parallel::LoopPieces { pairs, items };
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     let n = sim.particles.spheres.pos.len();
@@ -35,19 +36,12 @@ fn main() {
     );
     if args.get(4).map(String::as_str) == Some("--hash") {
         let b = &sim.particles.bodies;
-        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-        for v in b.pos.iter().chain(&b.omega).chain(&b.vel) {
-            for x in v {
-                hash = (hash ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3);
-            }
-        }
-        println!("state hash {hash:016x}");
-        let mut walls: u64 = 0xcbf2_9ce4_8422_2325;
-        for w in &sim.walls {
-            for x in w.force.iter().chain(&w.torque) {
-                walls = (walls ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3);
-            }
-        }
-        println!("wall load hash {walls:016x}");
+        println!("state hash {:016x}", fnv1a(b.pos.iter().chain(&b.omega).chain(&b.vel)));
+        println!("wall load hash {:016x}", fnv1a(sim.walls.iter().flat_map(|w| [&w.force, &w.torque])));
     }
+}
+
+/// FNV-1a over the bits of the vectors' components.
+fn fnv1a<'a>(vectors: impl Iterator<Item = &'a [f64; 3]>) -> u64 {
+    vectors.flatten().fold(0xcbf2_9ce4_8422_2325, |hash, x| (hash ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3))
 }

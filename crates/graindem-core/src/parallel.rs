@@ -45,10 +45,10 @@ pub(crate) fn split_mut<'a, T>(mut v: &'a mut [T], cuts: &[usize]) -> Vec<&'a mu
 /// while before they sleep: a step's loops follow one another within tens of microseconds,
 /// and a pool that puts its threads to sleep in such gaps pays for a wake-up at every loop of
 /// every step (on a 10 000-sphere bed with two threads: 3 340 context switches in 600 steps
-/// with rayon's pool, 291 with this team, and 7 % of the step time, measured). Part p of a loop runs on member
-/// `p % size` (the calling thread is member 0), so a thread meets the same bodies in each
-/// loop of a step and each step; a part whose member has not started on it when the caller is
-/// done with its own runs on the caller.
+/// with rayon's pool, 291 with this team, and 7 % of the step time, measured). Part p of a
+/// loop runs on member `p % size` (the calling thread is member 0), so a thread meets the
+/// same bodies in a loop from step to step; a part whose member has not started on it when
+/// the caller is done with its own runs on the caller.
 pub(crate) struct Team {
     size: usize,
     shared: Arc<Shared>,
