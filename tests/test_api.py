@@ -291,7 +291,7 @@ def test_results_do_not_depend_on_thread_count():
 
 def test_loop_pieces_are_checked():
     sim = small_bed(10)
-    assert sim.loop_pieces == (16384, 4096)
+    assert sim.loop_pieces == (8192, 1024)
     with pytest.raises(ValueError, match="loop_pieces pairs = 0 must be an integer >= 1"):
         sim.loop_pieces = (0, 16)
     sim.loop_pieces = (64, 32)

@@ -239,7 +239,7 @@ class Simulation:
 
     @property
     def loop_pieces(self) -> tuple[int, int]:
-        """Smallest pieces (pair-list entries, spheres or bodies) of a step's loops that are handed
+        """Smallest pieces (pair-list entries, spheres) of a step's loops that are handed
         to another thread; smaller loops run on one. A speed setting only: results are the same."""
         return self._core.loop_pieces
 

@@ -43,6 +43,12 @@ pub(crate) struct Drift {
     pub dt: f64,
 }
 
+/// The first bodies of `parts` parts with about equal shares of the `n` spheres (`first`: each
+/// body's first sphere), then the body count.
+fn cuts_by_spheres(first: &[u32], n: usize, parts: usize) -> Vec<usize> {
+    (0..=parts).map(|p| first.partition_point(|&f| (f as usize) < n * p / parts)).collect()
+}
+
 /// With `drift`, first kicks and drifts each body; then moves its spheres with it (world
 /// position from the body's pose), refreshes their views and says whether any sphere moved
 /// more than skin/2 from `ref_pos` (or the sphere count changed): the neighbour list is then
@@ -59,12 +65,13 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
     views.resize(n, SphereView::default());
     let count_changed = ref_pos.len() != n;
     let lim2 = 0.25 * skin * skin;
-    // Parts of whole bodies (a body's spheres are consecutive, in body order), one per thread
-    // when there are enough bodies.
+    // Parts of whole bodies with about equal shares of the spheres (a body's spheres are
+    // consecutive, in body order), one per thread when there are `items` spheres a part: a
+    // clump's rotation and its spheres cost more than a single sphere does.
     let nb = state.bodies.len();
-    let parts = team.size().min(nb / items.max(1)).max(1);
+    let parts = team.size().min(n / items.max(1)).max(1);
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, first, material, .. } = &mut state.bodies;
-    let body_cuts: Vec<usize> = (0..=parts).map(|p| nb * p / parts).collect();
+    let body_cuts = cuts_by_spheres(first, n, parts);
     let sphere_cuts: Vec<usize> = body_cuts.iter().map(|&b| if b < nb { first[b] as usize } else { n }).collect();
     let s = &mut state.spheres;
     let moving = (split_mut(pos, &body_cuts), split_mut(vel, &body_cuts), split_mut(orient, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
@@ -106,4 +113,21 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         stale
     })
     .contains(&true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cuts_by_spheres;
+
+    #[test]
+    fn parts_share_the_spheres_not_the_bodies() {
+        // A 10-sphere clump, then 10 single spheres: two parts of 10 spheres each.
+        let first: Vec<u32> = std::iter::once(0).chain(10..20).collect();
+        assert_eq!(cuts_by_spheres(&first, 20, 2), vec![0, 1, 11]);
+        assert_eq!(cuts_by_spheres(&first, 20, 1), vec![0, 11]);
+        // Single spheres only: bodies and spheres alike.
+        let singles: Vec<u32> = (0..9).collect();
+        assert_eq!(cuts_by_spheres(&singles, 9, 3), vec![0, 3, 6, 9]);
+        assert_eq!(cuts_by_spheres(&[], 0, 1), vec![0, 0]);
+    }
 }
