@@ -225,3 +225,34 @@ def test_breakage_t10_follows_eq9_with_its_cap(t10_max):
     uncapped = 0.5 * (1 - math.exp(-0.1808 * ev.absorbed_energy / e50))
     assert ev.t10 == pytest.approx(min(uncapped, t10_max), rel=1e-12)
     assert ev.t10 == pytest.approx(tavares.t10(ev.absorbed_energy, e50, 0.5, 0.1808, t10_max), rel=1e-12)
+
+
+def test_breaking_bed_gives_the_same_bits_on_any_thread_count():
+    # Bodies break and fragments join mid-run: the loops' parts are recut over the new bodies
+    # (by their spheres), and every body must still see its additions in the same order.
+    mat = wheat(e_inf=20.0, d0=0.0, phi=1.0, sigma=0.3)
+
+    def crushed(threads):
+        sim = gd.Simulation(gravity=(0, 0, -9.81), seed=5)
+        sim.threads = threads
+        sim.loop_pieces = (8, 8)  # splits these few bodies between the threads
+        sim.set_interaction(mat, STEEL, restitution=0.4, friction=0.4)
+        sim.set_interaction(mat, mat, restitution=0.4, friction=0.4)
+        rng = np.random.default_rng(2)
+        for ix in range(4):
+            for iy in range(4):
+                for iz in range(4):
+                    sim.add_sphere(np.array([ix, iy, iz]) * 2.05 * R + 1.05 * R + rng.uniform(-0.02, 0.02, 3) * R, R, mat)
+        sim.add_box((0, 0, 0), (8.2 * R, 8.2 * R, 20 * R), STEEL, open_faces=["+z"])
+        sim.run(duration=0.02)
+        top = sim.add_plane((0, 0, 8.3 * R), (0, 0, -1), STEEL)
+        top.velocity = (0, 0, -0.05)
+        sim.run(duration=0.04)
+        return sim.ids(), sim.positions(), sim.angular_velocities(), len(sim.breakage_events()), top.force
+
+    ids, pos, spin, events, load = crushed(1)
+    assert events > 0 and len(ids) > 64, "the piston should have broken grains into fragments"
+    for threads in (2, 3):
+        i, p, w, e, f = crushed(threads)
+        assert e == events and np.array_equal(i, ids), threads
+        assert np.array_equal(p, pos) and np.array_equal(w, spin) and np.array_equal(f, load), threads
