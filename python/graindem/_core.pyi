@@ -63,11 +63,12 @@ class Simulation:
         material: int,
         velocity: _Vec3,
         angular_velocity: _Vec3,
-        resolution: int = ...,
+        props: dict[str, Any],
     ) -> int:
         """Add a rigid clump of spheres (x, y, z, r in m, clump frame); `center`: world position
         of its centre of mass (m); `orientation`: quaternion (w, x, y, z) clump frame to world;
-        `resolution`: quadrature grid of the union mass properties. Returns its id."""
+        `props`: its mass properties per unit density, as `clump_mass_properties` gives them.
+        Returns its id."""
     def set_body_state(
         self,
         id: int,

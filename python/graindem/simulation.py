@@ -143,7 +143,7 @@ class Simulation:
             raise ValueError(f"orientation = {orientation!r} must be a quaternion (w, x, y, z)")
         return self._core.add_clump([tuple(s) for s in clump.spheres], _vec3("center", center), tuple(map(float, q)),
                                     self._material_id(material), _vec3("velocity", velocity),
-                                    _vec3("angular_velocity", angular_velocity), clump.resolution)
+                                    _vec3("angular_velocity", angular_velocity), clump._props)
 
     def set_body_state(self, body_id: int, position=None, velocity=None, angular_velocity=None) -> None:
         conv = lambda n, v: None if v is None else _vec3(n, v)  # noqa: E731

@@ -9,7 +9,7 @@ use graindem_core::breakage::TavaresParams;
 use graindem_core::geometry::{BoxInside, Cylinder, Plane, TriMesh, Velocity, WallShape};
 use graindem_core::io::{checkpoint, vtk::VtkOutput};
 use graindem_core::math::normalized;
-use graindem_core::shape::{union_mass_properties, DEFAULT_RESOLUTION};
+use graindem_core::shape::{union_mass_properties, MassProperties, DEFAULT_RESOLUTION};
 use graindem_core::{Interaction, Material, RollingModel, SimError, Simulation};
 
 create_exception!(_core, SimulationError, PyRuntimeError, "The run cannot go on: NaN, excessive overlap.");
@@ -120,9 +120,11 @@ impl PySimulation {
         self.sim.add_sphere(center, radius, material, velocity, angular_velocity).map_err(to_py)
     }
 
-    #[pyo3(signature = (spheres, center, orientation, material, velocity, angular_velocity, resolution=DEFAULT_RESOLUTION))]
-    fn add_clump(&mut self, spheres: Vec<[f64; 4]>, center: [f64; 3], orientation: [f64; 4], material: u32, velocity: [f64; 3], angular_velocity: [f64; 3], resolution: usize) -> PyResult<u64> {
-        let props = union_mass_properties(&spheres, resolution).map_err(to_py)?;
+    /// `props`: the clump's mass properties as `clump_mass_properties` gives them, computed once
+    /// per clump shape (the quadrature takes milliseconds; a repose test adds 500 alike grains).
+    #[allow(clippy::too_many_arguments)]
+    fn add_clump(&mut self, spheres: Vec<[f64; 4]>, center: [f64; 3], orientation: [f64; 4], material: u32, velocity: [f64; 3], angular_velocity: [f64; 3], props: &Bound<'_, PyDict>) -> PyResult<u64> {
+        let props = mass_properties_of(props)?;
         self.sim.add_clump(&spheres, &props, center, orientation, material, velocity, angular_velocity).map_err(to_py)
     }
 
@@ -454,6 +456,18 @@ fn clump_mass_properties<'py>(py: Python<'py>, spheres: Vec<[f64; 4]>, resolutio
     d.set_item("principal_moments", p.principal_moments)?;
     d.set_item("principal_orientation", p.principal_orientation)?;
     Ok(d)
+}
+
+/// Mass properties from the dict of [`clump_mass_properties`].
+fn mass_properties_of(d: &Bound<'_, PyDict>) -> PyResult<MassProperties> {
+    let get = |key: &str| d.get_item(key)?.ok_or_else(|| PyValueError::new_err(format!("clump mass properties lack '{key}'")));
+    Ok(MassProperties {
+        volume: get("volume")?.extract()?,
+        center_of_mass: get("center_of_mass")?.extract()?,
+        inertia: get("inertia")?.extract()?,
+        principal_moments: get("principal_moments")?.extract()?,
+        principal_orientation: get("principal_orientation")?.extract()?,
+    })
 }
 
 /// Read an STL file (ASCII or binary) scaled by `scale` to metres: (vertices, triangles, facets

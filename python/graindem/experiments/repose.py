@@ -109,8 +109,11 @@ def _fill(sim, factory, rng, p, material, floor_z):
                 span[2] *= 1.1
             centre = lo + rng.random(3) * span
             spheres = g.spheres_at(centre, q[k])
-            gap = np.linalg.norm(spheres[:, None, :3] - placed[None, :, :3], axis=2) \
-                - spheres[:, None, 3] - placed[None, :, 3]
+            # Only spheres within 2.5 reaches of the centre on every axis can touch this grain
+            # (2 would do: the rest are left out with a margin, so no rounding decides).
+            near = placed[(np.abs(placed[:, :3] - centre) < 2.5 * reach).all(axis=1)]
+            gap = np.linalg.norm(spheres[:, None, :3] - near[None, :, :3], axis=2) \
+                - spheres[:, None, 3] - near[None, :, 3]
             if not (gap < 0).any():
                 break
         else:
