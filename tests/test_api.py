@@ -422,6 +422,22 @@ def test_two_sphere_union_volume_and_centre_against_closed_form():
     np.testing.assert_allclose(clump.center_of_mass, (moment / volume, 0, 0), rtol=3e-5, atol=3e-5 * d)
 
 
+def test_a_clump_is_fixed_so_its_cached_mass_properties_hold():
+    # Its mass properties are computed once and reused by every body made from it.
+    given = np.array([(-1e-3, 0, 0, 1.5e-3), (1e-3, 0, 0, 1.5e-3)])
+    clump = gd.Clump(given)
+    given[0, 3] = 1e-2  # the caller's array is not the clump's
+    assert clump.spheres[0, 3] == 1.5e-3
+    with pytest.raises(ValueError, match="read-only"):
+        clump.spheres[0, 3] = 1e-2
+    with pytest.raises(AttributeError):
+        clump.spheres = given
+    # A body takes the clump's properties: the mass is the union's volume times the density.
+    sim = new_sim()
+    sim.add_clump(clump, center=(0, 0, 0), material=WHEAT)
+    assert sim.masses()[0] == pytest.approx(clump.volume * WHEAT.density, rel=1e-12)
+
+
 def _mc_union(spheres: np.ndarray, n: int, seed: int):
     """Monte Carlo volume, first and second moments of a union of spheres, with standard errors."""
     rng = np.random.default_rng(seed)

@@ -28,15 +28,26 @@ class Clump:
     """
 
     def __init__(self, spheres, resolution: int = 400):
-        arr = np.asarray(spheres, dtype=float)
+        arr = np.array(spheres, dtype=float)
         if arr.ndim != 2 or arr.shape[1] != 4 or len(arr) == 0:
             raise ValueError(f"Clump.spheres must be a non-empty list of (x, y, z, r); got shape {arr.shape}")
         if not np.all(arr[:, 3] > 0):
             bad = int(np.argmin(arr[:, 3]))
             raise ValueError(f"Clump.spheres[{bad}] radius = {arr[bad, 3]} m must be > 0")
-        self.spheres = arr
-        self.resolution = int(resolution)
+        # A clump's shape is fixed: its mass properties are computed once and reused by every
+        # body made from it, so the spheres are a read-only copy.
+        arr.setflags(write=False)
+        self._spheres = arr
+        self._resolution = int(resolution)
         self.fit: EllipsoidFit | None = None
+
+    @property
+    def spheres(self) -> np.ndarray:
+        return self._spheres
+
+    @property
+    def resolution(self) -> int:
+        return self._resolution
 
     @cached_property
     def _props(self) -> dict:
