@@ -149,19 +149,26 @@ def test_repeated_subcritical_impacts_break_the_population_as_the_model_predicts
     assert simulated[-1] > simulated[0] > 0, "damage must make later impacts break more grains"
 
 
-def test_no_explosion_when_a_grain_breaks_in_a_packed_bed():
+def packed_breakable_bed(threads: int = 0):
+    """4 x 4 x 4 weak grains (spheres) in a steel box, jittered, not yet settled."""
     mat = wheat(e_inf=20.0, d0=0.0, phi=1.0, sigma=0.3)
     sim = gd.Simulation(gravity=(0, 0, -9.81), seed=5)
+    sim.threads = threads
     sim.set_interaction(mat, STEEL, restitution=0.4, friction=0.4)
     sim.set_interaction(mat, mat, restitution=0.4, friction=0.4)
-    box = 8 * R
     rng = np.random.default_rng(2)
     for ix in range(4):
         for iy in range(4):
             for iz in range(4):
                 c = np.array([ix, iy, iz]) * 2.05 * R + 1.05 * R + rng.uniform(-0.02, 0.02, 3) * R
                 sim.add_sphere(c, R, mat)
+    box = 8 * R
     sim.add_box((0, 0, 0), (box + 0.2 * R, box + 0.2 * R, 20 * R), STEEL, open_faces=["+z"])
+    return sim
+
+
+def test_no_explosion_when_a_grain_breaks_in_a_packed_bed():
+    sim = packed_breakable_bed()
     sim.run(duration=0.05)
     top = sim.add_plane((0, 0, 8.3 * R), (0, 0, -1), STEEL)
     top.velocity = (0, 0, -0.05)
@@ -230,20 +237,9 @@ def test_breakage_t10_follows_eq9_with_its_cap(t10_max):
 def test_breaking_bed_gives_the_same_bits_on_any_thread_count():
     # Bodies break and fragments join mid-run: the loops' parts are recut over the new bodies
     # (by their spheres), and every body must still see its additions in the same order.
-    mat = wheat(e_inf=20.0, d0=0.0, phi=1.0, sigma=0.3)
-
     def crushed(threads):
-        sim = gd.Simulation(gravity=(0, 0, -9.81), seed=5)
-        sim.threads = threads
+        sim = packed_breakable_bed(threads)
         sim.loop_pieces = (8, 8)  # splits these few bodies between the threads
-        sim.set_interaction(mat, STEEL, restitution=0.4, friction=0.4)
-        sim.set_interaction(mat, mat, restitution=0.4, friction=0.4)
-        rng = np.random.default_rng(2)
-        for ix in range(4):
-            for iy in range(4):
-                for iz in range(4):
-                    sim.add_sphere(np.array([ix, iy, iz]) * 2.05 * R + 1.05 * R + rng.uniform(-0.02, 0.02, 3) * R, R, mat)
-        sim.add_box((0, 0, 0), (8.2 * R, 8.2 * R, 20 * R), STEEL, open_faces=["+z"])
         sim.run(duration=0.02)
         top = sim.add_plane((0, 0, 8.3 * R), (0, 0, -1), STEEL)
         top.velocity = (0, 0, -0.05)
