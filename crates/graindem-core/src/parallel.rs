@@ -240,8 +240,16 @@ impl Shared {
             if e != seen {
                 return e;
             }
-            std::hint::spin_loop();
+            // Every few dozen spins the core is offered to any other runnable thread: with more
+            // threads than cores (two such runs at once, or more threads than cores in one),
+            // pure spinning took the time the busy threads needed. With nothing else to run, a
+            // yield returns at once.
             spins += 1;
+            if spins.is_multiple_of(64) {
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
+            }
             if spins.is_multiple_of(256) && start.elapsed() > SPIN {
                 break;
             }
