@@ -1,9 +1,7 @@
-//! How finely the step's loops are shared among threads. On the 2-core machines this was
-//! measured on, handing a piece of a loop to the second thread costs more than the piece saves
-//! unless the piece is large: a 2 500-sphere bed ran 0.75–0.84× its one-thread speed with
-//! pieces of 1 024 pairs and bodies, and at its one-thread speed with the defaults below (then
-//! its loops are not split); the 10 000-sphere bed was within run-to-run noise for both. Below
-//! the minimums a loop runs on one thread and pays nothing for the pool.
+//! How the step's loops are shared among threads: the smallest pieces a loop is handed out in
+//! ([`LoopPieces`]), the team of threads that runs them ([`Team`]), and the cutting of a loop's
+//! arrays into its parts. Below two pieces' worth a loop runs on one thread and pays nothing
+//! for the team.
 use std::cell::RefCell;
 use std::panic::{self, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -200,14 +198,10 @@ impl Shared {
         *lock(&self.job) = None;
         let mut spins = 0u32;
         while self.inside.load(Ordering::Acquire) > 0 {
-            // Yielding now and then, as a waiting member does: the member still inside may be
-            // waiting for this core (three threads on two cores: 0.92 -> 0.86 s, measured).
+            // The member still inside may be waiting for this core (three threads on two
+            // cores: 0.92 -> 0.86 s with the yields, measured).
             spins += 1;
-            if spins.is_multiple_of(64) {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
+            pause(spins);
         }
     }
 
@@ -242,16 +236,8 @@ impl Shared {
             if e != seen {
                 return e;
             }
-            // Every few dozen spins the core is offered to any other runnable thread: with more
-            // threads than cores (two such runs at once, or more threads than cores in one),
-            // pure spinning took the time the busy threads needed. With nothing else to run, a
-            // yield returns at once.
             spins += 1;
-            if spins.is_multiple_of(64) {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
+            pause(spins);
             if spins.is_multiple_of(256) && start.elapsed() > SPIN {
                 break;
             }
@@ -267,6 +253,19 @@ impl Shared {
         };
         self.sleepers.fetch_sub(1, Ordering::SeqCst);
         e
+    }
+}
+
+/// One turn of a spinning wait, the `spins`-th. Every few dozen the core is offered to any
+/// other runnable thread: with more threads than cores (two runs at once, or more threads than
+/// cores in one), pure spinning took the time the busy threads needed. With nothing else to
+/// run, a yield returns at once.
+#[inline]
+fn pause(spins: u32) {
+    if spins.is_multiple_of(64) {
+        std::thread::yield_now();
+    } else {
+        std::hint::spin_loop();
     }
 }
 
