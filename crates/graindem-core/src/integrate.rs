@@ -11,7 +11,7 @@ use crate::state::{Bodies, ParticleState};
 /// step is applied where each body's new force and torque are summed
 /// ([`crate::forces::contact_forces`]): one pass over the bodies fewer a step.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 pub(crate) fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64, i: Vec3, q: Quat, h: f64) {
     kick_momenta(v, l, f, t, m, h);
     *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(q, i, *l) };

@@ -27,8 +27,10 @@ pub(crate) struct SphereView {
 /// A sphere's centre in the world frame from its body's pose and its offset in the body frame.
 #[inline]
 pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
-    // A single sphere sits at its centre of mass: no rotation to apply.
-    if offset == ZERO {
+    // A single sphere sits at its centre of mass: no rotation to apply. Compared component by
+    // component: the array comparison had the offset stored to the stack and read back across
+    // two stores, a stall on every clump sphere (14 % of the refresh on a bed of grains).
+    if offset[0] == 0.0 && offset[1] == 0.0 && offset[2] == 0.0 {
         centre
     } else {
         add(centre, rotate(orient, offset))
@@ -86,26 +88,31 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         let mut stale = count_changed;
         for k in 0..x.len() {
             let i = b0 + k;
+            // The body is moved in copies and its spheres read the copies: read back from the
+            // arrays just written, a value stalled on its own stores (the quaternion's load cost
+            // 17 % of the refresh on a bed of spheres).
+            let (mut xk, mut vk, mut qk, mut lk, mut wk) = (x[k], v[k], q[k], l[k], w[k]);
             if let Some(d) = drift {
-                kick_drift_body(&mut x[k], &mut v[k], &mut q[k], &mut l[k], &mut w[k], inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
+                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
+                (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
             }
             for sk in first[i] as usize..(first[i] + count[i]) as usize {
                 let (p, view) = (&mut sphere_pos[sk - s0], &mut sphere_views[sk - s0]);
-                *p = world_position(x[k], q[k], offset[sk]);
+                *p = world_position(xk, qk, offset[sk]);
                 if all {
                     *view = SphereView {
                         pos: *p,
                         radius: radius[sk],
-                        centre: x[k],
+                        centre: xk,
                         inv_mass: 1.0 / mass[i],
-                        vel: v[k],
+                        vel: vk,
                         inv_inertia: 1.0 / crate::forces::min3(inertia[i]),
-                        omega: w[k],
+                        omega: wk,
                         material: material[i],
                         single: count[i] == 1,
                     };
                 } else {
-                    (view.pos, view.centre, view.vel, view.omega) = (*p, x[k], v[k], w[k]);
+                    (view.pos, view.centre, view.vel, view.omega) = (*p, xk, vk, wk);
                 }
                 stale |= !count_changed && norm2(sub(*p, ref_pos[sk])) > lim2;
             }
