@@ -43,18 +43,22 @@ pub type WallMask = u64;
 /// The walls of one step, and which of them each sphere needs to test.
 pub(crate) struct WallStep<'a> {
     pub walls: &'a [Wall],
-    pub time: f64,
     /// Per sphere (moving walls are always tested).
     pub near: &'a [WallMask],
     /// Most spheres of a bed are out of every static wall's reach: they are skipped at once
     /// unless a wall moves (or there are more walls than the mask holds).
     pub test_all: bool,
+    /// Per wall, once a step rather than at every sphere and contact: whether it moves, and
+    /// its translational velocity at the step's time.
+    moving: Vec<bool>,
+    velocity: Vec<Vec3>,
 }
 
 impl<'a> WallStep<'a> {
     pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a [WallMask]) -> Self {
-        let test_all = walls.len() > 64 || walls.iter().any(|w| w.enabled && w.motion.is_moving());
-        WallStep { walls, time, near, test_all }
+        let moving: Vec<bool> = walls.iter().map(|w| w.motion.is_moving()).collect();
+        let test_all = walls.len() > 64 || walls.iter().zip(&moving).any(|(w, &m)| w.enabled && m);
+        WallStep { walls, near, test_all, moving, velocity: walls.iter().map(|w| w.motion.velocity_at(time)).collect() }
     }
 }
 
@@ -81,7 +85,7 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
     let mut too_deep = false;
     let (c, r) = (v.pos, v.radius);
     for (wi, w) in ws.walls.iter().enumerate() {
-        let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !w.motion.is_moving();
+        let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !ws.moving[wi];
         if !w.enabled || masked_out {
             continue;
         }
@@ -105,7 +109,7 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
                 rolling_inertia_contact: inertia_about_contact(v),
             };
             let vp = add(v.vel, cross(v.omega, rho));
-            let vw = w.motion.point_velocity(w.motion.velocity_at(ws.time), cp);
+            let vw = w.motion.point_velocity(ws.velocity[wi], cp);
             let k = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
             let f = contact_force(&k, &p, &mut hist, ctx.dt);
             hist.overlap = hit.overlap;
