@@ -323,6 +323,10 @@ impl Touching {
     /// same entries) and computes their contacts; pairs apart get their history reset (those
     /// with one: [`Histories::has_history`]). Entries whose partner is at or
     /// past `limit` are left alone (computed elsewhere). True if an overlap is too deep.
+    // Called once per run: not inlined into the contact pass, its filter keeps its arrays in
+    // registers (inlined, it reloaded them from the stack at every entry: 38 instructions a
+    // sphere-step more on the 10 000-sphere bed).
+    #[inline(never)]
     pub(crate) fn compute(&mut self, ctx: &Context, mut history: Histories, owner: &[u32], partner: &[u32], limit: u32) -> bool {
         let len = history.pair.len();
         assert!(len <= RUN && owner.len() == len && partner.len() == len, "a run of at most RUN entries");
