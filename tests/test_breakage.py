@@ -236,19 +236,25 @@ def test_breakage_t10_follows_eq9_with_its_cap(t10_max):
 
 def test_breaking_bed_gives_the_same_bits_on_any_thread_count():
     # Bodies break and fragments join mid-run: the loops' parts are recut over the new bodies
-    # (by their spheres), and every body must still see its additions in the same order.
-    def crushed(threads):
+    # (by their spheres), and every body must still see its additions in the same order. A run
+    # may also change its thread count between chunks (as a campaign's last runs take the cores
+    # the others left): the crush then goes in chunks on 1, 2 and 3 threads in turn.
+    def crushed(threads, changing=False):
         sim = packed_breakable_bed(threads)
         sim.loop_pieces = (8, 8)  # splits these few bodies between the threads
         sim.run(duration=0.02)
         top = sim.add_plane((0, 0, 8.3 * R), (0, 0, -1), STEEL)
         top.velocity = (0, 0, -0.05)
-        sim.run(duration=0.04)
+        steps = int(round(0.04 / sim.dt))
+        for k, chunk in enumerate([steps // 8] * 7 + [steps - 7 * (steps // 8)] if changing else [steps]):
+            if changing:
+                sim.threads = 1 + k % 3
+            sim.run(steps=chunk)
         return sim.ids(), sim.positions(), sim.angular_velocities(), len(sim.breakage_events()), top.force
 
     ids, pos, spin, events, load = crushed(1)
     assert events > 0 and len(ids) > 64, "the piston should have broken grains into fragments"
-    for threads in (2, 3):
-        i, p, w, e, f = crushed(threads)
-        assert e == events and np.array_equal(i, ids), threads
-        assert np.array_equal(p, pos) and np.array_equal(w, spin) and np.array_equal(f, load), threads
+    for threads, changing in ((2, False), (3, False), (1, True)):
+        i, p, w, e, f = crushed(threads, changing)
+        assert e == events and np.array_equal(i, ids), (threads, changing)
+        assert np.array_equal(p, pos) and np.array_equal(w, spin) and np.array_equal(f, load), (threads, changing)

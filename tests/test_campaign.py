@@ -1,5 +1,5 @@
 """Campaigns on a 2-worker local dask cluster and on an existing scheduler: results, failures,
-resume after SIGKILL, run keys."""
+resume after SIGKILL, run keys, the cores the last runs take."""
 import os
 import signal
 import sqlite3
@@ -14,6 +14,9 @@ import pytest
 
 import graindem as gd
 from graindem.campaign import RunSpec, RunStore, dask_client, run_campaign, run_key
+from graindem.core_share import ENV as CORE_SHARE_ENV
+from graindem.core_share import CoreShare, current_share
+from graindem.experiments.running import run_until, setup_output
 
 RADIUS = 0.002
 
@@ -79,6 +82,52 @@ def test_asking_twice_costs_nothing(client, tmp_path):
         again = run_campaign([spec], store, runner=drop, client=None, progress=False)   # no cluster needed
     assert n == 1 and len(markers(tmp_path / "m")) == 1
     assert again[0].cached and again[0].result == first[0].result == first[1].result
+
+
+def share_probe(kind, params, seed):
+    """The share of the cores this run's worker is given; with `wait`, until it is all of them."""
+    first = last = current_share(min_interval=0.0)
+    deadline = time.monotonic() + 60
+    while params["wait"] and last != params["cores"] and time.monotonic() < deadline:
+        time.sleep(0.02)
+        last = current_share(min_interval=0.0)
+    return {"first": first, "last": last}
+
+
+def test_a_stage_s_last_run_takes_the_cores_the_other_left(client, tmp_path):
+    cores = os.cpu_count()
+    specs = [RunSpec("probe", {"wait": w, "cores": cores}, 0) for w in (True, False)]
+    with RunStore(tmp_path / "runs.sqlite") as store:
+        slow, quick = run_campaign(specs, store, runner=share_probe, client=client, progress=False)
+    # Two runs on the two workers: half the cores each; once the quick one is done, all of them
+    # for the other.
+    assert quick.result["first"] == slow.result["first"] == max(1, cores // 2)
+    assert slow.result["last"] == cores
+
+
+def test_cores_are_shared_evenly_and_a_run_on_every_core_follows_its_share(monkeypatch):
+    share = CoreShare(8, 4)
+    try:
+        assert [share.spread(n) for n in (8, 3, 2, 1, 0)] == [1, 2, 4, 8, 8]
+        share.spread(2)
+        monkeypatch.setenv(CORE_SHARE_ENV, str(share.path))
+        wheat = gd.Material("wheat", density=1300.0, shear_modulus=6.484e7, poisson=0.42)
+        sims = {}
+        for threads in (0, 1):      # every core it may use, or one thread as asked
+            sims[threads] = sim = gd.Simulation(seed=0)
+            sim.add_sphere(center=(0, 0, 0), radius=RADIUS, material=wheat)
+            setup_output(sim, {"threads": threads, "vtk_interval": 0.0}, None)
+            run_until(sim, 4 * sim.dt, 2 * sim.dt)
+        assert (sims[0].threads, sims[1].threads) == (4, 1)
+        share.spread(1)
+        time.sleep(0.3)             # the share is read at most every 0.25 s
+        for sim in sims.values():
+            run_until(sim, 4 * sim.dt, 2 * sim.dt)
+        assert (sims[0].threads, sims[1].threads) == (8, 1)
+    finally:
+        share.remove()
+    with pytest.raises(ValueError, match=r"cores = 0 must be an integer >= 1"):
+        CoreShare(0, 1)
 
 
 def test_key_covers_every_input():

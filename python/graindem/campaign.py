@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from graindem.calibrate.output import to_jsonable
+from graindem.core_share import ENV as CORE_SHARE_ENV
+from graindem.core_share import CoreShare
 from graindem.progress import Progress
 
 __all__ = ["RunSpec", "RunRecord", "RunStore", "run_key", "dask_client", "run_campaign", "graindem_version"]
@@ -169,7 +171,8 @@ def execute(runner, kind: str, params: dict, seed: int) -> dict:
 @contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     """A client of the scheduler at `scheduler` (e.g. tcp://host:8786), or of a LocalCluster
-    with one single-threaded worker process per core (n_workers, default os.cpu_count()).
+    with one single-threaded worker process per core (n_workers, default os.cpu_count()), whose
+    runs share the cores among them: a stage's last runs take those the finished ones left.
     Workers of an existing scheduler should be started the same way: `dask worker --nthreads 1`
     with RAYON_NUM_THREADS set to the cores each worker may use."""
     from dask.distributed import Client, LocalCluster
@@ -187,10 +190,18 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     # One thread per worker: runs hold the GIL while building scenes. Each engine gets its share
     # of the cores (RAYON_NUM_THREADS, read when a worker first runs the engine): two workers
     # whose engines each spread over all cores oversubscribe them, ~10 % slower (measured).
-    cores_each = str(max(1, (os.cpu_count() or 1) // int(n)))
-    with LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None,
-                      env={"RAYON_NUM_THREADS": cores_each}) as cluster, Client(cluster) as client:
-        yield client
+    # The share grows as a stage's last runs leave cores idle (CoreShare, read between chunks).
+    cores = os.cpu_count() or 1
+    cores_each = max(1, cores // int(n))
+    share = CoreShare(cores, cores_each)
+    try:
+        with LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None,
+                          env={"RAYON_NUM_THREADS": str(cores_each), CORE_SHARE_ENV: str(share.path)}) as cluster, \
+                Client(cluster) as client:
+            client.graindem_core_share = share
+            yield client
+    finally:
+        share.remove()
 
 
 def _log_stream(path):
@@ -239,9 +250,13 @@ def run_campaign(specs, store: RunStore, *, runner=None, scheduler: str | None =
 def _submit_all(client, todo: dict, store: RunStore, runner, version, progress, log, label, known) -> None:
     from dask.distributed import as_completed
 
+    slots = max(sum(client.nthreads().values()), 1)
+    # The cores of a local cluster, spread over the runs going (set before they start).
+    share = getattr(client, "graindem_core_share", None)
+    if share is not None:
+        share.spread(min(len(todo), slots))
     futures = {client.submit(execute, runner, s.kind, s.params, s.seed, key=f"graindem-run-{k}", pure=False): k
                for k, s in todo.items()}
-    slots = max(sum(client.nthreads().values()), 1)
     bars = [Progress(len(todo), label)] if progress else []
     if log:
         bars.append(Progress(len(todo), label, stream=log, log_interval=0.0))
@@ -268,6 +283,8 @@ def _submit_all(client, todo: dict, store: RunStore, runner, version, progress, 
             status = "done" if rec.ok else f"FAILED {rec.error}"
             log.write(f"{label}: run {key[:12]} ({spec.kind}, seed {spec.seed}) {status} in {rec.wall_s:.1f} s\n")
         running = min(len(todo) - done - lost, slots)
+        if share is not None and running:
+            share.spread(running)
         for bar in bars:
             bar.update(done + lost, f"{running} running, {failed} failed" + (f", {lost} lost" if lost else ""))
     for bar in bars:

@@ -1,9 +1,12 @@
 """Pieces every experiment shares: the [output] section, running until a condition, walls as meshes."""
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 import graindem as gd
+from graindem.core_share import current_share
 from graindem.experiments.config import Field, read_section
 from graindem.progress import Progress
 
@@ -20,9 +23,16 @@ def read_output(config: dict) -> dict:
     return read_section(config, "output", OUTPUT_FIELDS)
 
 
+# Runs on every core they may use (threads = 0): in a local campaign that share grows as the
+# stage's other runs end, and run_until follows it (the threads each last set, by run).
+_sharing: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def setup_output(sim: gd.Simulation, output: dict, folder) -> None:
     """Threads, and VTU/PVD frames into the run folder when asked for (needs sim.dt set)."""
     sim.threads = output["threads"]
+    if output["threads"] == 0:
+        _sharing[sim] = 0
     if folder is not None and output["vtk_interval"] > 0:
         sim.write_vtk(folder.vtk_dir(), every=max(1, int(round(output["vtk_interval"] / sim.dt))))
 
@@ -39,6 +49,7 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
     done = 0
     try:
         while done < total:
+            _follow_core_share(sim)
             done += sim.run(steps=min(every, total - done))
             if bar is not None:
                 bar.update(done, f"t = {sim.time:.4g} s, kinetic energy {sim.kinetic_energy():.3g} J")
@@ -50,6 +61,13 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
         if bar is not None:
             bar.close()
     return False
+
+
+def _follow_core_share(sim: gd.Simulation) -> None:
+    """A run on every core it may use takes its campaign's current share of them."""
+    share = current_share() if sim in _sharing else None
+    if share is not None and share != _sharing[sim]:
+        sim.threads = _sharing[sim] = share
 
 
 def rectangle(sim: gd.Simulation, corner, edge_a, edge_b, material: gd.Material) -> gd.Wall:
