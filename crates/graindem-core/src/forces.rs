@@ -33,6 +33,14 @@ pub(crate) struct ContactScratch {
     walls: Vec<CachePadded<WallScratch>>,
 }
 
+impl ContactScratch {
+    /// The parts' wall scratch of the last pass, in part order (their loads for
+    /// [`crate::wall_contacts::wall_loads`]).
+    pub(crate) fn walls(&self) -> impl Iterator<Item = &WallScratch> {
+        self.walls.iter().map(|w| &**w)
+    }
+}
+
 /// A touching pair whose partner lies in a later part of the pair loop, computed first.
 #[derive(Clone, Copy)]
 struct Crossing {
@@ -151,6 +159,7 @@ pub(crate) fn contact_forces(
                 sums.start(k, ctx.gravity, mass[b0 + k]);
             }
             let mut too_deep = false;
+            scratch.start_step();
             for (k, contacts) in wc.iter_mut().enumerate() {
                 let s = cuts[p] + k;
                 too_deep |= sphere_walls(ctx, ws, s, &ctx.views[s], contacts, scratch);

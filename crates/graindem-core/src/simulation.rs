@@ -549,7 +549,7 @@ impl Simulation {
         if too_deep {
             return Err(self.overlap_error());
         }
-        wall_contacts::wall_loads(&mut self.walls, &self.wall_contacts);
+        wall_contacts::wall_loads(&mut self.walls, self.contact_scratch.walls());
         Ok(non_finite)
     }
 

@@ -69,6 +69,25 @@ pub(crate) struct WallScratch {
     hits: Vec<WallHit>,
     /// The sphere's contacts of the last step, read for their history.
     old: SphereWallContacts,
+    /// The loads this thread's spheres put on the walls this step, in sphere order (cleared by
+    /// [`WallScratch::start_step`]), for [`wall_loads`].
+    loads: Vec<WallLoad>,
+}
+
+impl WallScratch {
+    pub(crate) fn start_step(&mut self) {
+        self.loads.clear();
+    }
+}
+
+/// What one wall contact puts on its wall: the reaction and its torque about the wall's pivot.
+/// Formed where the contact is, so that [`wall_loads`] reads these few numbers, not the
+/// spheres' contacts: those stay in the cache of the thread that rewrites them next step.
+#[derive(Clone, Copy)]
+struct WallLoad {
+    wall: u32,
+    force: Vec3,
+    torque: Vec3,
 }
 
 /// The wall contacts of sphere `s` (view `v`), replacing its last step's in `contacts`.
@@ -79,7 +98,7 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
         contacts.clear();
         return false;
     }
-    let WallScratch { triangles, hits, old } = scratch;
+    let WallScratch { triangles, hits, old, loads } = scratch;
     std::mem::swap(contacts, old);
     contacts.clear();
     let mut too_deep = false;
@@ -127,24 +146,24 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
                 contacts.reserve_exact(1);
             }
             contacts.push(WallContact { wall: wi as u32, feature: hit.feature, history: hist, force: f.force, torque_body, rolling, point: cp, energy });
+            let on_wall = scale(f.force, -1.0);
+            loads.push(WallLoad { wall: wi as u32, force: on_wall, torque: cross(sub(cp, w.motion.pivot_world()), on_wall) });
         }
     }
     too_deep
 }
 
-/// The walls' loads: the reaction of each wall contact, added in sphere order.
-pub(crate) fn wall_loads(walls: &mut [Wall], wc: &[SphereWallContacts]) {
+/// The walls' loads: the reaction of each wall contact, added in sphere order (the parts'
+/// `scratch` in order, each in its spheres' order: the same sums on any number of threads).
+pub(crate) fn wall_loads<'a>(walls: &mut [Wall], scratch: impl IntoIterator<Item = &'a WallScratch>) {
     for w in walls.iter_mut() {
         w.force = ZERO;
         w.torque = ZERO;
     }
-    for contacts in wc {
-        for c in contacts {
-            let w = &mut walls[c.wall as usize];
-            let on_wall = scale(c.force, -1.0);
-            w.force = add(w.force, on_wall);
-            w.torque = add(w.torque, cross(sub(c.point, w.motion.pivot_world()), on_wall));
-        }
+    for l in scratch.into_iter().flat_map(|s| &s.loads) {
+        let w = &mut walls[l.wall as usize];
+        w.force = add(w.force, l.force);
+        w.torque = add(w.torque, l.torque);
     }
 }
 
