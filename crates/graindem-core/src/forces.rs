@@ -31,6 +31,8 @@ pub(crate) struct ContactScratch {
     /// Scratch of each part, for its pairs and its spheres' walls.
     touching: Vec<CachePadded<Touching>>,
     walls: Vec<CachePadded<WallScratch>>,
+    /// The last pass's parts: their first spheres, then the sphere count.
+    cuts: Vec<usize>,
 }
 
 impl ContactScratch {
@@ -38,6 +40,11 @@ impl ContactScratch {
     /// [`crate::wall_contacts::wall_loads`]).
     pub(crate) fn walls(&self) -> impl Iterator<Item = &WallScratch> {
         self.walls.iter().map(|w| &**w)
+    }
+
+    /// The last pass's parts: their first spheres, then the sphere count (none before a pass).
+    pub(crate) fn cuts(&self) -> &[usize] {
+        &self.cuts
     }
 }
 
@@ -104,7 +111,8 @@ pub(crate) fn contact_forces(
     ws: &WallStep,
     wall_contacts: &mut [SphereWallContacts],
 ) -> (bool, bool) {
-    let cuts = part_cuts(&nl.start, body, &bodies.first, team.size(), ctx.pieces);
+    sc.cuts = part_cuts(&nl.start, body, &bodies.first, team.size(), ctx.pieces);
+    let cuts = &sc.cuts[..];
     let parts = cuts.len() - 1;
     if parts > 1 {
         nl.make_crossing(&cuts);

@@ -524,11 +524,11 @@ impl Simulation {
     fn compute_forces(&mut self, team: &Team, kick: Option<f64>) -> Result<bool, SimError> {
         let drift = kick.map(|h| sphere_view::Drift { half_kick: h, dt: self.dt });
         let (items, skin) = (self.pieces.items, self.skin);
-        let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift);
+        let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, self.contact_scratch.cuts());
         if stale || self.rebuild_requested {
             self.rebuild_list();
             // The rebuild may have reordered the spheres, or bodies changed before it.
-            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None);
+            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, self.contact_scratch.cuts());
         }
         let ctx = forces::Context {
             views: &self.views,

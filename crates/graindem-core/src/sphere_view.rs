@@ -51,6 +51,16 @@ fn cuts_by_spheres(first: &[u32], n: usize, parts: usize) -> Vec<usize> {
     (0..=parts).map(|p| first.partition_point(|&f| (f as usize) < n * p / parts)).collect()
 }
 
+/// `parts` parts as the contact pass last cut them (`spheres`: its parts' first spheres, then
+/// the sphere count), as body cuts, if they still fall between bodies: each thread then moves
+/// the bodies whose forces it summed, and their numbers stay in its cache (cut apart, the
+/// bodies between the two cuts went from one thread's cache to the other's twice a step).
+fn cuts_of_contact_pass(spheres: &[usize], first: &[u32], body: &[u32], n: usize, parts: usize) -> Option<Vec<usize>> {
+    let fits = spheres.len() == parts + 1 && spheres.first() == Some(&0) && spheres.last() == Some(&n);
+    let between_bodies = || spheres[1..parts].iter().all(|&s| s < n && first[body[s] as usize] as usize == s);
+    (fits && between_bodies()).then(|| spheres.iter().map(|&s| if s < n { body[s] as usize } else { first.len() }).collect())
+}
+
 /// With `drift`, first kicks and drifts each body; then moves its spheres with it (world
 /// position from the body's pose), refreshes their views and says whether any sphere moved
 /// more than skin/2 from `ref_pos` (or the sphere count changed): the neighbour list is then
@@ -61,7 +71,7 @@ fn cuts_by_spheres(first: &[u32], n: usize, parts: usize) -> Vec<usize> {
 /// which always requests a list rebuild, and the refresh after a rebuild passes `all = true`.
 /// Views not yet sized to the spheres (a restored checkpoint) are refreshed in full anyway.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool, drift: Option<Drift>) -> bool {
+pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool, drift: Option<Drift>, contact_cuts: &[usize]) -> bool {
     let n = state.spheres.pos.len();
     let all = all || views.len() != n;
     views.resize(n, SphereView::default());
@@ -73,7 +83,7 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
     let nb = state.bodies.len();
     let parts = team.size().min(n / items.max(1)).max(1);
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, first, material, .. } = &mut state.bodies;
-    let body_cuts = cuts_by_spheres(first, n, parts);
+    let body_cuts = cuts_of_contact_pass(contact_cuts, first, &state.spheres.body, n, parts).unwrap_or_else(|| cuts_by_spheres(first, n, parts));
     let sphere_cuts: Vec<usize> = body_cuts.iter().map(|&b| if b < nb { first[b] as usize } else { n }).collect();
     let s = &mut state.spheres;
     let moving = (split_mut(pos, &body_cuts), split_mut(vel, &body_cuts), split_mut(orient, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
@@ -124,7 +134,21 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
 
 #[cfg(test)]
 mod tests {
-    use super::cuts_by_spheres;
+    use super::{cuts_by_spheres, cuts_of_contact_pass};
+
+    #[test]
+    fn the_contact_pass_cuts_are_reused_while_they_fall_between_bodies() {
+        // Bodies of 3, 1, 2 and 4 spheres.
+        let first = [0, 3, 4, 6];
+        let body = [0, 0, 0, 1, 2, 2, 3, 3, 3, 3];
+        assert_eq!(cuts_of_contact_pass(&[0, 4, 10], &first, &body, 10, 2), Some(vec![0, 2, 4]));
+        assert_eq!(cuts_of_contact_pass(&[0, 3, 6, 10], &first, &body, 10, 3), Some(vec![0, 1, 3, 4]));
+        assert_eq!(cuts_of_contact_pass(&[0, 5, 10], &first, &body, 10, 2), None, "mid-body (after a reorder)");
+        assert_eq!(cuts_of_contact_pass(&[0, 4, 10], &first, &body, 10, 3), None, "another number of parts");
+        assert_eq!(cuts_of_contact_pass(&[0, 4, 9], &first, &body, 10, 2), None, "another sphere count");
+        assert_eq!(cuts_of_contact_pass(&[], &first, &body, 10, 1), None, "no pass yet");
+        assert_eq!(cuts_of_contact_pass(&[0, 10], &first, &body, 10, 1), Some(vec![0, 4]));
+    }
 
     #[test]
     fn parts_share_the_spheres_not_the_bodies() {
