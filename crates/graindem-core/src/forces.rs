@@ -115,7 +115,7 @@ pub(crate) fn contact_forces(
     let cuts = &sc.cuts[..];
     let parts = cuts.len() - 1;
     if parts > 1 {
-        nl.make_crossing(&cuts);
+        nl.make_crossing(cuts);
     }
     let NeighborList { owner, partner, history, rolling, start, crossing: crossing_entries, .. } = nl;
     let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
@@ -156,7 +156,7 @@ pub(crate) fn contact_forces(
     }
     let crossing = &sc.crossing;
     let pairs = (split_histories(history, rolling, &entry_cuts), &mut sc.touching);
-    let walls = (split_mut(wall_contacts, &cuts), &mut sc.walls);
+    let walls = (split_mut(wall_contacts, cuts), &mut sc.walls);
     let (f, t, r, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(&mut sc.rolling, &body_cuts), split_mut(absorbed, &body_cuts));
     let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
     let (deep, non_finite) = team
