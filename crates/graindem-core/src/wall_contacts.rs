@@ -48,9 +48,10 @@ pub(crate) struct WallStep<'a> {
     /// Most spheres of a bed are out of every static wall's reach: they are skipped at once
     /// unless a wall moves (or there are more walls than the mask holds).
     pub test_all: bool,
-    /// Per wall, once a step rather than at every sphere and contact: whether it moves, and
-    /// its translational velocity at the step's time.
+    /// Per wall, once a step rather than at every sphere and contact: whether it moves, whether
+    /// it is displaced from its rest placement, and its translational velocity at the step's time.
     moving: Vec<bool>,
+    displaced: Vec<bool>,
     velocity: Vec<Vec3>,
 }
 
@@ -58,7 +59,8 @@ impl<'a> WallStep<'a> {
     pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a [WallMask]) -> Self {
         let moving: Vec<bool> = walls.iter().map(|w| w.motion.is_moving()).collect();
         let test_all = walls.len() > 64 || walls.iter().zip(&moving).any(|(w, &m)| w.enabled && m);
-        WallStep { walls, near, test_all, moving, velocity: walls.iter().map(|w| w.motion.velocity_at(time)).collect() }
+        let (displaced, velocity) = (walls.iter().map(Wall::is_displaced).collect(), walls.iter().map(|w| w.motion.velocity_at(time)).collect());
+        WallStep { walls, near, test_all, moving, displaced, velocity }
     }
 }
 
@@ -109,7 +111,7 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
             continue;
         }
         hits.clear();
-        w.hits(c, r, triangles, hits);
+        w.hits_placed(c, r, ws.displaced[wi], triangles, hits);
         for hit in hits.iter() {
             too_deep |= hit.overlap > ctx.max_overlap * r;
             let mut hist = old.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();

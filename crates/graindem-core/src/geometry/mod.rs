@@ -58,9 +58,18 @@ impl Wall {
 
     /// Contacts of a sphere with world centre `c` and radius `r`, appended to `out` in world frame.
     pub fn hits(&self, c: Vec3, r: f64, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
+        self.hits_placed(c, r, self.is_displaced(), scratch, out);
+    }
+
+    /// Whether the wall is displaced from its rest placement (its contacts then need the
+    /// frame change).
+    pub fn is_displaced(&self) -> bool {
+        self.motion.rotation != QUAT_IDENTITY || self.motion.displacement != ZERO
+    }
+
+    /// [`Wall::hits`] with [`Wall::is_displaced`] given (the contact pass asks it once a step).
+    pub(crate) fn hits_placed(&self, c: Vec3, r: f64, moved: bool, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
         let first = out.len();
-        // Only a wall displaced from its rest placement needs the frame change.
-        let moved = self.motion.rotation != QUAT_IDENTITY || self.motion.displacement != ZERO;
         let cr = if moved { self.motion.to_rest(c) } else { c };
         match &self.shape {
             WallShape::Plane(p) => p.hits(cr, r, 0, out),
