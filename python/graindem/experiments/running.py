@@ -15,7 +15,7 @@ __all__ = ["OUTPUT_FIELDS", "read_output", "run_until", "rectangle"]
 OUTPUT_FIELDS = {
     "vtk_interval": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.0,
                           help="simulated time between ParaView frames (0: none)"),
-    "threads": Field(kind="integer", min=0, max=1024, default=0, help="0: all cores; results do not depend on it"),
+    "threads": Field(kind="integer", min=0, max=1024, default=0, help="0: every core the run may use (in a local campaign, its share, which grows as the other runs end); results do not depend on it"),
 }
 
 
