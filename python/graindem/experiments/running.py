@@ -23,8 +23,9 @@ def read_output(config: dict) -> dict:
     return read_section(config, "output", OUTPUT_FIELDS)
 
 
-# Runs on every core they may use (threads = 0): in a local campaign that share grows as the
-# stage's other runs end, and run_until follows it (the threads each last set, by run).
+# The runs set to every core they may use (threads = 0), each with the thread count last taken
+# from its campaign's share of the cores: in a local campaign that share grows as the stage's
+# other runs end, and run_until follows it.
 _sharing: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
