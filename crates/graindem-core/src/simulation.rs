@@ -556,6 +556,11 @@ impl Simulation {
     /// Tavares: break bodies whose contact energy reached their fracture energy; damage those
     /// whose stressing event has ended (energy below half its peak). True if any body broke.
     fn update_breakage(&mut self) -> bool {
+        // Only bodies of a breakable material have a finite fracture energy: without one, the
+        // loop over every body (serial, ~1 % of a two-thread step of a bed) has nothing to test.
+        if self.materials.iter().all(|m| m.breakage.is_none()) {
+            return false;
+        }
         let b = &mut self.particles.bodies;
         let mut broken = Vec::new();
         for i in 0..b.len() {
