@@ -246,7 +246,8 @@ def test_breaking_bed_gives_the_same_bits_on_any_thread_count():
         top = sim.add_plane((0, 0, 8.3 * R), (0, 0, -1), STEEL)
         top.velocity = (0, 0, -0.05)
         steps = int(round(0.04 / sim.dt))
-        for k, chunk in enumerate([steps // 8] * 7 + [steps - 7 * (steps // 8)] if changing else [steps]):
+        chunks = [steps // 8] * 7 + [steps - 7 * (steps // 8)] if changing else [steps]
+        for k, chunk in enumerate(chunks):
             if changing:
                 sim.threads = 1 + k % 3
             sim.run(steps=chunk)

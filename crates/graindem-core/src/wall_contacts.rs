@@ -48,19 +48,25 @@ pub(crate) struct WallStep<'a> {
     /// Most spheres of a bed are out of every static wall's reach: they are skipped at once
     /// unless a wall moves (or there are more walls than the mask holds).
     pub test_all: bool,
-    /// Per wall, once a step rather than at every sphere and contact: whether it moves, whether
-    /// it is displaced from its rest placement, and its translational velocity at the step's time.
-    moving: Vec<bool>,
-    displaced: Vec<bool>,
-    velocity: Vec<Vec3>,
+    /// Per wall, read once a step rather than at every sphere and contact.
+    now: Vec<WallNow>,
+}
+
+/// What a step reads of a wall's motion.
+struct WallNow {
+    moving: bool,
+    /// Displaced from its rest placement ([`Wall::is_displaced`]).
+    displaced: bool,
+    /// Translational velocity at the step's time.
+    velocity: Vec3,
 }
 
 impl<'a> WallStep<'a> {
     pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a [WallMask]) -> Self {
-        let moving: Vec<bool> = walls.iter().map(|w| w.motion.is_moving()).collect();
-        let test_all = walls.len() > 64 || walls.iter().zip(&moving).any(|(w, &m)| w.enabled && m);
-        let (displaced, velocity) = (walls.iter().map(Wall::is_displaced).collect(), walls.iter().map(|w| w.motion.velocity_at(time)).collect());
-        WallStep { walls, near, test_all, moving, displaced, velocity }
+        let now: Vec<WallNow> =
+            walls.iter().map(|w| WallNow { moving: w.motion.is_moving(), displaced: w.is_displaced(), velocity: w.motion.velocity_at(time) }).collect();
+        let test_all = walls.len() > 64 || walls.iter().zip(&now).any(|(w, n)| w.enabled && n.moving);
+        WallStep { walls, near, test_all, now }
     }
 }
 
@@ -106,12 +112,12 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
     let mut too_deep = false;
     let (c, r) = (v.pos, v.radius);
     for (wi, w) in ws.walls.iter().enumerate() {
-        let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !ws.moving[wi];
+        let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !ws.now[wi].moving;
         if !w.enabled || masked_out {
             continue;
         }
         hits.clear();
-        w.hits_placed(c, r, ws.displaced[wi], triangles, hits);
+        w.hits_placed(c, r, ws.now[wi].displaced, triangles, hits);
         for hit in hits.iter() {
             too_deep |= hit.overlap > ctx.max_overlap * r;
             let mut hist = old.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
@@ -130,7 +136,7 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
                 rolling_inertia_contact: inertia_about_contact(v),
             };
             let vp = add(v.vel, cross(v.omega, rho));
-            let vw = w.motion.point_velocity(ws.velocity[wi], cp);
+            let vw = w.motion.point_velocity(ws.now[wi].velocity, cp);
             let k = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
             let f = contact_force(&k, &p, &mut hist, ctx.dt);
             hist.overlap = hit.overlap;

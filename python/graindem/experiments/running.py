@@ -23,17 +23,16 @@ def read_output(config: dict) -> dict:
     return read_section(config, "output", OUTPUT_FIELDS)
 
 
-# The runs set to every core they may use (threads = 0), each with the thread count last taken
-# from its campaign's share of the cores: in a local campaign that share grows as the stage's
-# other runs end, and run_until follows it.
-_sharing: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+# The runs set to every core they may use (threads = 0): in a local campaign that share of the
+# cores grows as the stage's other runs end, and run_until follows it.
+_sharing: weakref.WeakSet = weakref.WeakSet()
 
 
 def setup_output(sim: gd.Simulation, output: dict, folder) -> None:
     """Threads, and VTU/PVD frames into the run folder when asked for (needs sim.dt set)."""
     sim.threads = output["threads"]
     if output["threads"] == 0:
-        _sharing[sim] = 0
+        _sharing.add(sim)
     if folder is not None and output["vtk_interval"] > 0:
         sim.write_vtk(folder.vtk_dir(), every=max(1, int(round(output["vtk_interval"] / sim.dt))))
 
@@ -67,8 +66,8 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
 def _follow_core_share(sim: gd.Simulation) -> None:
     """A run on every core it may use takes its campaign's current share of them."""
     share = current_share() if sim in _sharing else None
-    if share is not None and share != _sharing[sim]:
-        sim.threads = _sharing[sim] = share
+    if share is not None and share != sim.threads:
+        sim.threads = share
 
 
 def rectangle(sim: gd.Simulation, corner, edge_a, edge_b, material: gd.Material) -> gd.Wall:

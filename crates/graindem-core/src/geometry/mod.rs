@@ -68,16 +68,16 @@ impl Wall {
     }
 
     /// [`Wall::hits`] with [`Wall::is_displaced`] given (the contact pass asks it once a step).
-    pub(crate) fn hits_placed(&self, c: Vec3, r: f64, moved: bool, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
+    pub(crate) fn hits_placed(&self, c: Vec3, r: f64, displaced: bool, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
         let first = out.len();
-        let cr = if moved { self.motion.to_rest(c) } else { c };
+        let cr = if displaced { self.motion.to_rest(c) } else { c };
         match &self.shape {
             WallShape::Plane(p) => p.hits(cr, r, 0, out),
             WallShape::Box(b) => b.hits(cr, r, out),
             WallShape::Cylinder(cy) => cy.hits(cr, r, out),
             WallShape::Mesh(m) => m.hits(cr, r, scratch, out),
         }
-        if moved {
+        if displaced {
             for h in &mut out[first..] {
                 h.point = self.motion.to_world(h.point);
                 h.normal = self.motion.dir_to_world(h.normal);
