@@ -4,6 +4,8 @@
 //! Every sum is formed in an order that does not depend on the threads: bit-identical results
 //! whatever their number.
 
+use std::time::{Duration, Instant};
+
 use crossbeam_utils::CachePadded;
 
 use crate::contact::{MaterialPair, PairHistory};
@@ -12,6 +14,7 @@ use crate::integrate;
 use crate::math::*;
 use crate::neighbor::NeighborList;
 use crate::parallel::{split_mut, IntoParts, LoopPieces, Team};
+use crate::part_balance::PartBalance;
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
 use crate::wall_contacts::{sphere_walls, SphereWallContacts, WallScratch, WallStep};
@@ -31,8 +34,10 @@ pub(crate) struct ContactScratch {
     /// Scratch of each part, for its pairs and its spheres' walls.
     touching: Vec<CachePadded<Touching>>,
     walls: Vec<CachePadded<WallScratch>>,
-    /// The last pass's parts: their first spheres, then the sphere count.
+    /// The last pass's parts: their first spheres, then the sphere count. Kept for the
+    /// list's life, with the parts' times for the next list's cuts.
     cuts: Vec<usize>,
+    balance: PartBalance,
 }
 
 impl ContactScratch {
@@ -45,6 +50,12 @@ impl ContactScratch {
     /// The last pass's parts: their first spheres, then the sphere count (none before a pass).
     pub(crate) fn cuts(&self) -> &[usize] {
         &self.cuts
+    }
+
+    /// The parts' times, for tests that move the cuts.
+    #[cfg(test)]
+    pub(crate) fn balance_mut(&mut self) -> &mut PartBalance {
+        &mut self.balance
     }
 }
 
@@ -111,7 +122,10 @@ pub(crate) fn contact_forces(
     ws: &WallStep,
     wall_contacts: &mut [SphereWallContacts],
 ) -> (bool, bool) {
-    sc.cuts = part_cuts(&nl.start, body, &bodies.first, team.size(), ctx.pieces);
+    if !sc.balance.is_current(nl.builds, team.size()) {
+        sc.cuts = part_cuts(&nl.start, body, &bodies.first, team.size(), ctx.pieces, &sc.balance);
+        sc.balance.restart(&sc.cuts, nl.builds, team.size());
+    }
     let cuts = &sc.cuts[..];
     let parts = cuts.len() - 1;
     if parts > 1 {
@@ -159,8 +173,10 @@ pub(crate) fn contact_forces(
     let walls = (split_mut(wall_contacts, cuts), &mut sc.walls);
     let (f, t, r, u) = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts), split_mut(&mut sc.rolling, &body_cuts), split_mut(absorbed, &body_cuts));
     let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
-    let (deep, non_finite) = team
+    let timed = parts > 1; // one part has nothing to balance
+    let done = team
         .map((pairs, walls, (f, t, r, u), (v, l, w)).into_parts(), move |p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega))| {
+            let started = timed.then(Instant::now);
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             let mut sums = PartSums { force, torque, rolling, energy, track_energy: ctx.any_breakable, b0, views: ctx.views, body };
             for k in 0..sums.force.len() {
@@ -214,29 +230,32 @@ pub(crate) fn contact_forces(
                     non_finite |= !(is_finite(pos[bi]) && is_finite(vel[k]) && is_finite(omega[k]));
                 }
             }
-            (too_deep, non_finite)
-        })
-        .into_iter()
-        .fold((false, false), |a, b| (a.0 || b.0, a.1 || b.1));
+            (too_deep, non_finite, started.map_or(Duration::ZERO, |t| t.elapsed()))
+        });
+    sc.balance.add(done.iter().map(|d| d.2));
+    let (deep, non_finite) = done.iter().fold((false, false), |a, b| (a.0 || b.0, a.1 || b.1));
     (too_deep || deep, non_finite)
 }
 
 /// First spheres of the pair loop's parts, then the sphere count: up to `threads` parts of
 /// whole bodies, as many as the list has `pieces.pairs` entries or there are `pieces.items`
-/// spheres, each with about an equal share of list entries plus spheres (a part also does its
-/// spheres' walls).
-fn part_cuts(start: &[u32], body: &[u32], first: &[u32], threads: usize, pieces: LoopPieces) -> Vec<usize> {
+/// spheres. Each part has about an equal share of the work: of the times `balance` measured
+/// for as many parts of as many spheres, else of list entries plus spheres (a part also does
+/// its spheres' walls).
+fn part_cuts(start: &[u32], body: &[u32], first: &[u32], threads: usize, pieces: LoopPieces, balance: &PartBalance) -> Vec<usize> {
     let n = body.len();
     let len = start.last().map_or(0, |&e| e as usize);
     let parts = threads.min((len / pieces.pairs.max(1)).max(n / pieces.items.max(1))).max(1);
+    // The work before sphere s: its list entries and spheres.
+    let units = |s: usize| start[s] as usize + s;
+    let targets = balance.targets(parts, n, units).unwrap_or_else(|| (1..parts).map(|p| (len + n) * p / parts).collect());
     let mut cuts = vec![0];
-    for p in 1..parts {
-        let target = (len + n) * p / parts;
-        // The first sphere s with as many entries and spheres before it (start[s] + s, rising).
+    for target in targets {
+        // The first sphere s with that much work before it.
         let (mut s, mut hi) = (0, n);
         while s < hi {
             let mid = (s + hi) / 2;
-            if start[mid] as usize + mid < target {
+            if units(mid) < target {
                 s = mid + 1;
             } else {
                 hi = mid;

@@ -16,6 +16,7 @@ pub mod math;
 pub mod neighbor;
 mod pair_contacts;
 pub mod parallel;
+mod part_balance;
 pub mod shape;
 pub mod simulation;
 mod sphere_view;

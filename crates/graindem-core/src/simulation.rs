@@ -782,3 +782,72 @@ impl Simulation {
         };
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use super::*;
+    use crate::geometry::BoxInside;
+    use crate::material::RollingModel;
+    use crate::part_balance::PASSES;
+    use crate::shape::union_mass_properties;
+
+    /// Three-sphere grains and single spheres falling into a box, in parts of a few spheres.
+    fn falling_grains() -> Simulation {
+        let mut sim = Simulation::new([0.0, 0.0, -9.81], 3).unwrap();
+        let m = sim.add_material(Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap()).unwrap();
+        let w = sim.add_material(Material::new("steel", 7800.0, 8e10, 0.3).unwrap()).unwrap();
+        let it = Interaction::new(0.405, 0.322, 0.039, RollingModel::Cdt, 0.0).unwrap();
+        sim.set_interaction(m, m, it.clone()).unwrap();
+        sim.set_interaction(m, w, it).unwrap();
+        let grain = [[-1.5e-3, 0.0, 0.0, 1.1e-3], [0.0, 0.0, 0.0, 1.4e-3], [1.5e-3, 0.0, 0.0, 1.1e-3]];
+        let props = union_mass_properties(&grain, 100).unwrap();
+        for k in 0..90u32 {
+            let (ix, iy, iz) = (k % 4, (k / 4) % 4, k / 16);
+            let p = [ix as f64 * 5e-3 + 3e-3, iy as f64 * 5e-3 + 3e-3, iz as f64 * 4e-3 + 3e-3];
+            if k % 2 == 0 {
+                sim.add_clump(&grain, &props, p, quat_normalize([1.0, 0.1 * k as f64, 0.3, -0.2]), m, ZERO, ZERO).unwrap();
+            } else {
+                sim.add_sphere(p, 1.4e-3, m, [0.0, 0.0, -0.1], ZERO).unwrap();
+            }
+        }
+        sim.add_wall(WallShape::Box(BoxInside { lo: ZERO, hi: [0.021, 0.021, 0.05], open: [false; 6] }), w).unwrap();
+        sim.pieces = LoopPieces { pairs: 16, items: 16 };
+        sim
+    }
+
+    #[test]
+    fn results_do_not_depend_on_where_the_parts_are_cut() {
+        // On two threads, before each chunk the first part is said to have taken nine times
+        // as long as the second: the next pass cuts it shorter, and the cuts then drift back
+        // with the measured times. One thread has no cuts at all.
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut sim = falling_grains();
+                let mut first_cuts = Vec::new();
+                for _ in 0..30 {
+                    let cuts = sim.contact_scratch.cuts().to_vec();
+                    if cuts.len() == 3 {
+                        let (build, balance) = (sim.nlist.builds, sim.contact_scratch.balance_mut());
+                        balance.restart(&cuts, build, threads);
+                        for _ in 0..PASSES {
+                            balance.add([Duration::from_millis(9), Duration::from_millis(1)]);
+                        }
+                    }
+                    sim.run(1, |_, _| true).unwrap();
+                    first_cuts.extend(sim.contact_scratch.cuts().get(1).copied().filter(|_| threads > 1));
+                    sim.run(99, |_, _| true).unwrap();
+                }
+                (sim.particles.bodies.pos.clone(), sim.particles.bodies.ang_mom.clone(), first_cuts)
+            })
+        };
+        let (p1, l1, _) = run(1);
+        let (p2, l2, cuts) = run(2);
+        assert!(p1 == p2 && l1 == l2, "positions or angular momenta differ with the cuts moved");
+        let (lo, hi) = (cuts.iter().min().unwrap(), cuts.iter().max().unwrap());
+        // Half way to a cut at 5/9 of the first part: about 0.78 of it.
+        assert!(cuts.len() == 30 && lo * 8 < hi * 7, "the cuts moved: {cuts:?}");
+    }
+}

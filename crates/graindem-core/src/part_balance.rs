@@ -1,0 +1,125 @@
+//! Where the contact pass cuts its parts: at equal shares of the work as the threads last
+//! measured it. A list entry or a sphere is one unit of work to start with; each part then
+//! times itself, and every [`PASSES`] passes (or at a new list) the cuts move towards equal
+//! times. The work per unit differs from place to place (touching pairs, wall contacts) and
+//! so does the speed of a core that shares its machine with other work; both show in the
+//! times. The results do not depend on the cuts (see [`crate::forces::contact_forces`]), only
+//! how long a step takes.
+use std::time::Duration;
+
+/// How far a cut moves towards the one that would have equalised the measured times: half
+/// the way, so that one noisy list's times do not throw the cuts about.
+const DAMPING: f64 = 0.5;
+
+/// Passes timed before the cuts are moved. A settled bed keeps its list for hundreds of steps
+/// while the speed of a shared core changes within a second; new cuts cost one serial pass
+/// over the list (its crossing entries), a few hundredths of a step on 10 000 spheres.
+pub(crate) const PASSES: u32 = 16;
+
+/// The parts' busy times since their cuts were set, and which cuts they were measured with.
+#[derive(Clone, Default)]
+pub(crate) struct PartBalance {
+    /// The cuts (first spheres, then the sphere count) the times were measured with.
+    cuts: Vec<usize>,
+    busy: Vec<Duration>,
+    /// The neighbour-list build and the thread count the cuts were made for.
+    made_for: Option<(u64, usize)>,
+    passes: u32,
+}
+
+impl PartBalance {
+    /// Whether the cuts made for list build `build` on `threads` threads are still the ones
+    /// to use: they are, until [`PASSES`] passes have been timed with more than one part.
+    pub(crate) fn is_current(&self, build: u64, threads: usize) -> bool {
+        self.made_for == Some((build, threads)) && (self.passes < PASSES || self.busy.len() < 2)
+    }
+
+    /// Starts timing the parts of new `cuts`.
+    pub(crate) fn restart(&mut self, cuts: &[usize], build: u64, threads: usize) {
+        self.cuts.clear();
+        self.cuts.extend_from_slice(cuts);
+        self.busy.clear();
+        self.busy.resize(cuts.len().saturating_sub(1), Duration::ZERO);
+        self.made_for = Some((build, threads));
+        self.passes = 0;
+    }
+
+    /// Adds one pass's busy time of each part (in part order).
+    pub(crate) fn add(&mut self, busy: impl IntoIterator<Item = Duration>) {
+        for (total, t) in self.busy.iter_mut().zip(busy) {
+            *total += t;
+        }
+        self.passes += 1;
+    }
+
+    /// The work (in units; `units(s)` is the work before sphere s, rising) at which to cut
+    /// `parts` parts of `n` spheres: equal shares of the measured times, moved [`DAMPING`] of
+    /// the way from the last cuts. None without times for as many parts of as many spheres.
+    pub(crate) fn targets(&self, parts: usize, n: usize, units: impl Fn(usize) -> usize) -> Option<Vec<usize>> {
+        let busy: Vec<f64> = self.busy.iter().map(Duration::as_secs_f64).collect();
+        let total: f64 = busy.iter().sum();
+        if parts < 2 || busy.len() != parts || self.cuts.last() != Some(&n) || total <= 0.0 {
+            return None;
+        }
+        let at: Vec<f64> = self.cuts.iter().map(|&s| units(s) as f64).collect();
+        // The measured time as a function of the work: linear within each part.
+        let (mut p, mut before) = (0, 0.0);
+        let targets = (1..parts).map(|k| {
+            let share = total * k as f64 / parts as f64;
+            while p + 1 < parts && before + busy[p] < share {
+                before += busy[p];
+                p += 1;
+            }
+            let within = if busy[p] > 0.0 { ((share - before) / busy[p]).clamp(0.0, 1.0) } else { 0.5 };
+            let equal = at[p] + within * (at[p + 1] - at[p]);
+            (at[k] + DAMPING * (equal - at[k])).round() as usize
+        });
+        Some(targets.collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn measured(cuts: &[usize], busy_ms: &[u64]) -> PartBalance {
+        let mut b = PartBalance::default();
+        b.restart(cuts, 1, busy_ms.len());
+        b.add(busy_ms.iter().map(|&t| Duration::from_millis(t)));
+        b
+    }
+
+    #[test]
+    fn cuts_move_half_way_towards_equal_times() {
+        // 100 spheres of 2 units each (a sphere and one list entry).
+        let units = |s: usize| 2 * s;
+        // The second half took three times as long: equal times would cut a third of the way
+        // into it (unit 133); half the way there from unit 100 is unit 117.
+        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(2, 100, units), Some(vec![117]));
+        // Equal times keep the cuts.
+        assert_eq!(measured(&[0, 30, 100], &[20, 20]).targets(2, 100, units), Some(vec![60]));
+        // Three parts, the middle one slow: the cuts close in on it.
+        let t = measured(&[0, 33, 66, 100], &[10, 40, 10]).targets(3, 100, units).unwrap();
+        assert!(t[0] > 66 && t[1] < 132, "{t:?}");
+    }
+
+    #[test]
+    fn no_targets_without_times_for_these_parts() {
+        let units = |s: usize| s;
+        assert_eq!(PartBalance::default().targets(2, 100, units), None, "nothing measured");
+        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(3, 100, units), None, "another part count");
+        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(2, 90, units), None, "another sphere count");
+        assert_eq!(measured(&[0, 50, 100], &[0, 0]).targets(2, 100, units), None, "no time at all");
+        let mut b = measured(&[0, 50, 100], &[10, 30]);
+        assert!(b.is_current(1, 2) && !b.is_current(2, 2) && !b.is_current(1, 3));
+        for _ in 1..PASSES {
+            b.add([Duration::from_millis(1); 2]);
+        }
+        assert!(!b.is_current(1, 2), "timed long enough to move the cuts");
+        let mut one = measured(&[0, 100], &[10]);
+        for _ in 0..PASSES {
+            one.add([Duration::from_millis(1)]);
+        }
+        assert!(one.is_current(1, 1), "one part has no cuts to move");
+    }
+}
