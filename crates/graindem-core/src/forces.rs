@@ -34,9 +34,7 @@ pub(crate) struct ContactScratch {
     /// Scratch of each part, for its pairs and its spheres' walls.
     touching: Vec<CachePadded<Touching>>,
     walls: Vec<CachePadded<WallScratch>>,
-    /// The last pass's parts: their first spheres, then the sphere count. Kept for the
-    /// list's life, with the parts' times for the next list's cuts.
-    cuts: Vec<usize>,
+    /// Where the parts are cut, and what they took.
     balance: PartBalance,
 }
 
@@ -45,11 +43,6 @@ impl ContactScratch {
     /// [`crate::wall_contacts::wall_loads`]).
     pub(crate) fn walls(&self) -> impl Iterator<Item = &WallScratch> {
         self.walls.iter().map(|w| &**w)
-    }
-
-    /// The last pass's parts: their first spheres, then the sphere count (none before a pass).
-    pub(crate) fn cuts(&self) -> &[usize] {
-        &self.cuts
     }
 
     /// The parts' times, for tests that move the cuts.
@@ -122,11 +115,12 @@ pub(crate) fn contact_forces(
     ws: &WallStep,
     wall_contacts: &mut [SphereWallContacts],
 ) -> (bool, bool) {
-    if !sc.balance.is_current(nl.builds, team.size()) {
-        sc.cuts = part_cuts(&nl.start, body, &bodies.first, team.size(), ctx.pieces, &sc.balance);
-        sc.balance.restart(&sc.cuts, nl.builds, team.size());
-    }
-    let cuts = &sc.cuts[..];
+    let (n, len) = (body.len(), nl.len());
+    // Up to one part a thread, as many as the list has `pieces.pairs` entries or there are
+    // `pieces.items` spheres; a sphere's work to start with is its list entries and itself
+    // (it also has its walls).
+    let parts = team.size().min((len / ctx.pieces.pairs.max(1)).max(n / ctx.pieces.items.max(1))).max(1);
+    let cuts = sc.balance.cuts(nl.builds, team.size(), parts, n, |s| nl.start[s] as usize + s, body, &bodies.first);
     let parts = cuts.len() - 1;
     if parts > 1 {
         nl.make_crossing(cuts);
@@ -235,41 +229,6 @@ pub(crate) fn contact_forces(
     sc.balance.add(done.iter().map(|d| d.2));
     let (deep, non_finite) = done.iter().fold((false, false), |a, b| (a.0 || b.0, a.1 || b.1));
     (too_deep || deep, non_finite)
-}
-
-/// First spheres of the pair loop's parts, then the sphere count: up to `threads` parts of
-/// whole bodies, as many as the list has `pieces.pairs` entries or there are `pieces.items`
-/// spheres. Each part has about an equal share of the work: of the times `balance` measured
-/// for as many parts of as many spheres, else of list entries plus spheres (a part also does
-/// its spheres' walls).
-fn part_cuts(start: &[u32], body: &[u32], first: &[u32], threads: usize, pieces: LoopPieces, balance: &PartBalance) -> Vec<usize> {
-    let n = body.len();
-    let len = start.last().map_or(0, |&e| e as usize);
-    let parts = threads.min((len / pieces.pairs.max(1)).max(n / pieces.items.max(1))).max(1);
-    // The work before sphere s: its list entries and spheres.
-    let units = |s: usize| start[s] as usize + s;
-    let targets = balance.targets(parts, n, units).unwrap_or_else(|| (1..parts).map(|p| (len + n) * p / parts).collect());
-    let mut cuts = vec![0];
-    for target in targets {
-        // The first sphere s with that much work before it.
-        let (mut s, mut hi) = (0, n);
-        while s < hi {
-            let mid = (s + hi) / 2;
-            if units(mid) < target {
-                s = mid + 1;
-            } else {
-                hi = mid;
-            }
-        }
-        if s < n {
-            let s = first[body[s] as usize] as usize;
-            if s > *cuts.last().unwrap() {
-                cuts.push(s);
-            }
-        }
-    }
-    cuts.push(n);
-    cuts
 }
 
 /// The list's histories cut at the entry offsets `cuts`, as [`split_mut`] cuts one array (the

@@ -1,10 +1,10 @@
-//! Where the contact pass cuts its parts: at equal shares of the work as the threads last
-//! measured it. A list entry or a sphere is one unit of work to start with; each part then
-//! times itself, and every [`PASSES`] passes (or at a new list) the cuts move towards equal
-//! times. The work per unit differs from place to place (touching pairs, wall contacts) and
-//! so does the speed of a core that shares its machine with other work; both show in the
-//! times. The results do not depend on the cuts (see [`crate::forces::contact_forces`]), only
-//! how long a step takes.
+//! Where a parallel pass over the spheres cuts its parts (runs of whole bodies): at equal
+//! shares of the work as the threads last measured it. The pass says what a sphere's work is
+//! to start with (the contact pass: its list entries and itself); each part then times itself,
+//! and every [`PASSES`] passes (or at a new list) the cuts move towards equal times. The work
+//! differs from place to place (touching pairs, wall contacts) and so does the speed of a core
+//! that shares its machine with other work; both show in the times. The results do not depend
+//! on the cuts (see [`crate::forces::contact_forces`]), only how long a step takes.
 use std::time::Duration;
 
 /// How far a cut moves towards the one that would have equalised the measured times: half
@@ -34,6 +34,39 @@ impl PartBalance {
         self.made_for == Some((build, threads)) && (self.passes < PASSES || self.busy.len() < 2)
     }
 
+    /// The cuts for a pass of `parts` parts over `n` spheres (`body`: each sphere's body,
+    /// `first`: each body's first sphere) with list build `build` on `threads` threads: the
+    /// last ones while current, else new ones at [`PartBalance::targets`], or at equal shares
+    /// of the work (`units(s)`: the work before sphere s, rising to `units(n)`), whose parts
+    /// are then timed. First spheres of the parts, then `n`; a part left empty is dropped.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn cuts(&mut self, build: u64, threads: usize, parts: usize, n: usize, units: impl Fn(usize) -> usize, body: &[u32], first: &[u32]) -> &[usize] {
+        if !self.is_current(build, threads) {
+            let total = units(n);
+            let targets = self.targets(parts, n, &units).unwrap_or_else(|| (1..parts).map(|p| total * p / parts).collect());
+            let mut cuts = vec![0];
+            for target in targets {
+                // The first sphere with that much work before it, moved back to its body's first.
+                let s = partition_point(n, |s| units(s) < target);
+                if s < n {
+                    let s = first[body[s] as usize] as usize;
+                    if s > *cuts.last().unwrap() {
+                        cuts.push(s);
+                    }
+                }
+            }
+            cuts.push(n);
+            self.restart(&cuts, build, threads);
+        }
+        &self.cuts
+    }
+
+    /// The cuts last made (none before a pass).
+    #[cfg(test)]
+    pub(crate) fn current(&self) -> &[usize] {
+        &self.cuts
+    }
+
     /// Starts timing the parts of new `cuts`.
     pub(crate) fn restart(&mut self, cuts: &[usize], build: u64, threads: usize) {
         self.cuts.clear();
@@ -55,7 +88,7 @@ impl PartBalance {
     /// The work (in units; `units(s)` is the work before sphere s, rising) at which to cut
     /// `parts` parts of `n` spheres: equal shares of the measured times, moved [`DAMPING`] of
     /// the way from the last cuts. None without times for as many parts of as many spheres.
-    pub(crate) fn targets(&self, parts: usize, n: usize, units: impl Fn(usize) -> usize) -> Option<Vec<usize>> {
+    pub(crate) fn targets(&self, parts: usize, n: usize, units: &impl Fn(usize) -> usize) -> Option<Vec<usize>> {
         let busy: Vec<f64> = self.busy.iter().map(Duration::as_secs_f64).collect();
         let total: f64 = busy.iter().sum();
         if parts < 2 || busy.len() != parts || self.cuts.last() != Some(&n) || total <= 0.0 {
@@ -78,6 +111,20 @@ impl PartBalance {
     }
 }
 
+/// The first s in 0..n for which `below(s)` is false (`below` true, then false).
+fn partition_point(n: usize, below: impl Fn(usize) -> bool) -> usize {
+    let (mut lo, mut hi) = (0, n);
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if below(mid) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -95,21 +142,44 @@ mod tests {
         let units = |s: usize| 2 * s;
         // The second half took three times as long: equal times would cut a third of the way
         // into it (unit 133); half the way there from unit 100 is unit 117.
-        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(2, 100, units), Some(vec![117]));
+        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(2, 100, &units), Some(vec![117]));
         // Equal times keep the cuts.
-        assert_eq!(measured(&[0, 30, 100], &[20, 20]).targets(2, 100, units), Some(vec![60]));
+        assert_eq!(measured(&[0, 30, 100], &[20, 20]).targets(2, 100, &units), Some(vec![60]));
         // Three parts, the middle one slow: the cuts close in on it.
-        let t = measured(&[0, 33, 66, 100], &[10, 40, 10]).targets(3, 100, units).unwrap();
+        let t = measured(&[0, 33, 66, 100], &[10, 40, 10]).targets(3, 100, &units).unwrap();
         assert!(t[0] > 66 && t[1] < 132, "{t:?}");
+    }
+
+    #[test]
+    fn parts_are_whole_bodies() {
+        // A 10-sphere clump, then 10 single spheres: two parts of 10 spheres each.
+        let body: Vec<u32> = (0..20).map(|s| s.max(9) - 9).collect();
+        let first: Vec<u32> = std::iter::once(0).chain(10..20).collect();
+        let mut b = PartBalance::default();
+        assert_eq!(b.cuts(0, 2, 2, 20, |s| s, &body, &first), &[0, 10, 20]);
+        // Three parts: the first cut falls inside the clump and moves to its start, leaving the
+        // first part empty: it is dropped.
+        let mut b = PartBalance::default();
+        assert_eq!(b.cuts(0, 3, 3, 20, |s| s, &body, &first), &[0, 13, 20]);
+        // Measured times move the cut; the same build and threads keep it until timed again.
+        let mut b = PartBalance::default();
+        b.cuts(0, 2, 2, 20, |s| s, &body, &first);
+        b.add([Duration::from_millis(1), Duration::from_millis(3)]);
+        assert_eq!(b.cuts(0, 2, 2, 20, |s| s, &body, &first), &[0, 10, 20], "not timed long enough");
+        for _ in 1..PASSES {
+            b.add([Duration::from_millis(1), Duration::from_millis(3)]);
+        }
+        // The second part took three times as long: half way from 10 to 13.3, at 12.
+        assert_eq!(b.cuts(0, 2, 2, 20, |s| s, &body, &first), &[0, 12, 20]);
     }
 
     #[test]
     fn no_targets_without_times_for_these_parts() {
         let units = |s: usize| s;
-        assert_eq!(PartBalance::default().targets(2, 100, units), None, "nothing measured");
-        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(3, 100, units), None, "another part count");
-        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(2, 90, units), None, "another sphere count");
-        assert_eq!(measured(&[0, 50, 100], &[0, 0]).targets(2, 100, units), None, "no time at all");
+        assert_eq!(PartBalance::default().targets(2, 100, &units), None, "nothing measured");
+        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(3, 100, &units), None, "another part count");
+        assert_eq!(measured(&[0, 50, 100], &[10, 30]).targets(2, 90, &units), None, "another sphere count");
+        assert_eq!(measured(&[0, 50, 100], &[0, 0]).targets(2, 100, &units), None, "no time at all");
         let mut b = measured(&[0, 50, 100], &[10, 30]);
         assert!(b.is_current(1, 2) && !b.is_current(2, 2) && !b.is_current(1, 3));
         for _ in 1..PASSES {

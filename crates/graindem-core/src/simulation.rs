@@ -18,6 +18,7 @@ use crate::material::{Interaction, Material};
 use crate::math::*;
 use crate::neighbor::{CellGrid, NeighborList};
 use crate::parallel::{LoopPieces, Team};
+use crate::part_balance::PartBalance;
 use crate::shape::MassProperties;
 use crate::sphere_view::{self, SphereView};
 use crate::state::{move_in_place, BodySpec, ParticleState};
@@ -70,6 +71,9 @@ pub struct Simulation {
     pub vtk: Option<VtkOutput>,
     #[serde(skip)]
     contact_scratch: ContactScratch,
+    /// Where the refresh cuts its parts, and what they took.
+    #[serde(skip)]
+    refresh_balance: PartBalance,
     /// What the contacts read of each sphere, refreshed every step.
     #[serde(skip)]
     views: Vec<SphereView>,
@@ -107,6 +111,7 @@ impl Simulation {
             fines_mass: 0.0,
             vtk: None,
             contact_scratch: ContactScratch::default(),
+            refresh_balance: PartBalance::default(),
             views: Vec::new(),
             pair_table: Vec::new(),
             absorbed: Vec::new(),
@@ -524,11 +529,11 @@ impl Simulation {
     fn compute_forces(&mut self, team: &Team, kick: Option<f64>) -> Result<bool, SimError> {
         let drift = kick.map(|h| sphere_view::Drift { half_kick: h, dt: self.dt });
         let (items, skin) = (self.pieces.items, self.skin);
-        let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, self.contact_scratch.cuts());
+        let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, &mut self.refresh_balance, self.nlist.builds);
         if stale || self.rebuild_requested {
             self.rebuild_list();
             // The rebuild may have reordered the spheres, or bodies changed before it.
-            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, self.contact_scratch.cuts());
+            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, &mut self.refresh_balance, self.nlist.builds);
         }
         let ctx = forces::Context {
             views: &self.views,
@@ -774,6 +779,7 @@ impl Simulation {
         self.pair_table.clear();
         self.prepare_pair_table();
         self.contact_scratch = ContactScratch::default();
+        self.refresh_balance = PartBalance::default();
         let radius = &self.particles.spheres.radius;
         self.wall_near = if self.nlist.ref_pos.len() == radius.len() {
             wall_contacts::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)
@@ -819,25 +825,28 @@ mod tests {
 
     #[test]
     fn results_do_not_depend_on_where_the_parts_are_cut() {
-        // On two threads, before each chunk the first part is said to have taken nine times
-        // as long as the second: the next pass cuts it shorter, and the cuts then drift back
-        // with the measured times. One thread has no cuts at all.
+        // On two threads, before each chunk the first part of both passes is said to have
+        // taken nine times as long as the second: the next pass cuts it shorter, and the cuts
+        // then drift back with the measured times. One thread has no cuts at all.
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 let mut sim = falling_grains();
-                let mut first_cuts = Vec::new();
-                for _ in 0..30 {
-                    let cuts = sim.contact_scratch.cuts().to_vec();
+                let skew = |balance: &mut PartBalance, build| {
+                    let cuts = balance.current().to_vec();
                     if cuts.len() == 3 {
-                        let (build, balance) = (sim.nlist.builds, sim.contact_scratch.balance_mut());
                         balance.restart(&cuts, build, threads);
                         for _ in 0..PASSES {
                             balance.add([Duration::from_millis(9), Duration::from_millis(1)]);
                         }
                     }
+                };
+                let mut first_cuts = Vec::new();
+                for _ in 0..30 {
+                    skew(sim.contact_scratch.balance_mut(), sim.nlist.builds);
+                    skew(&mut sim.refresh_balance, sim.nlist.builds);
                     sim.run(1, |_, _| true).unwrap();
-                    first_cuts.extend(sim.contact_scratch.cuts().get(1).copied().filter(|_| threads > 1));
+                    first_cuts.extend(sim.contact_scratch.balance_mut().current().get(1).copied().filter(|_| threads > 1));
                     sim.run(99, |_, _| true).unwrap();
                 }
                 (sim.particles.bodies.pos.clone(), sim.particles.bodies.ang_mom.clone(), first_cuts)
