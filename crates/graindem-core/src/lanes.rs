@@ -170,6 +170,32 @@ impl Real for Lanes {
     }
 }
 
+/// Lanes from one number per lane.
+#[inline(always)]
+pub(crate) fn lanes(f: impl Fn(usize) -> f64) -> Lanes {
+    Lanes(std::array::from_fn(f))
+}
+
+/// A vector of lanes from one vector per lane.
+#[inline(always)]
+pub(crate) fn vec_lanes(f: impl Fn(usize) -> [f64; 3]) -> [Lanes; 3] {
+    let v: [[f64; 3]; WIDTH] = std::array::from_fn(f);
+    std::array::from_fn(|c| lanes(|l| v[l][c]))
+}
+
+/// A quaternion of lanes from one quaternion per lane.
+#[inline(always)]
+pub(crate) fn quat_lanes(f: impl Fn(usize) -> [f64; 4]) -> [Lanes; 4] {
+    let q: [[f64; 4]; WIDTH] = std::array::from_fn(f);
+    std::array::from_fn(|c| lanes(|l| q[l][c]))
+}
+
+/// Lane l of a vector of lanes.
+#[inline(always)]
+pub(crate) fn lane_of(v: [Lanes; 3], l: usize) -> [f64; 3] {
+    [v[0].0[l], v[1].0[l], v[2].0[l]]
+}
+
 /// Lane-wise select of a vector.
 #[inline(always)]
 pub fn select3<T: Real>(m: T::Mask, a: [T; 3], b: [T; 3]) -> [T; 3] {

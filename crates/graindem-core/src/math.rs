@@ -74,27 +74,37 @@ pub fn quat_mul(a: Quat, b: Quat) -> Quat {
         a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
     ]
 }
-#[inline]
-pub fn quat_conj(q: Quat) -> Quat {
+#[inline(always)]
+pub fn quat_conj<T: Real>(q: [T; 4]) -> [T; 4] {
     [q[0], -q[1], -q[2], -q[3]]
 }
-#[inline]
-pub fn quat_normalize(q: Quat) -> Quat {
-    let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+#[inline(always)]
+pub fn quat_normalize<T: Real>(q: [T; 4]) -> [T; 4] {
+    let inv = T::splat(1.0) / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     [q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv]
 }
-/// (sin, cos) of half of `angle` (rad). Rotations within a step are tiny: below 0.01 rad the
-/// series, exact to ~2e-17, spare libm's sincos (a clump's free rotation takes five a step).
+/// (sin, cos) of half of `angle` (rad). Rotations within a step are tiny: below
+/// [`SERIES_ANGLE`] the series ([`half_angle_series`]) spares libm's sincos (a clump's free
+/// rotation takes five a step).
 #[inline]
 pub fn half_angle_sin_cos(angle: f64) -> (f64, f64) {
-    let x = 0.5 * angle;
-    if angle.abs() < 1e-2 {
-        // Products with the reciprocals, not divisions: the splitting chains five of these.
-        let x2 = x * x;
-        (x * (1.0 - x2 * (1.0 / 6.0) + x2 * x2 * (1.0 / 120.0)), 1.0 - x2 * 0.5 + x2 * x2 * (1.0 / 24.0))
+    if angle.abs() < SERIES_ANGLE {
+        half_angle_series(angle)
     } else {
-        x.sin_cos()
+        (0.5 * angle).sin_cos()
     }
+}
+/// Angles (rad) below which [`half_angle_series`] is exact to ~2e-17.
+pub const SERIES_ANGLE: f64 = 1e-2;
+/// (sin, cos) of half of `angle` by their series to the fifth power, for |angle| below
+/// [`SERIES_ANGLE`].
+#[inline(always)]
+pub fn half_angle_series<T: Real>(angle: T) -> (T, T) {
+    let x = T::splat(0.5) * angle;
+    // Products with the reciprocals, not divisions: the splitting chains five of these.
+    let x2 = x * x;
+    let one = T::splat(1.0);
+    (x * (one - x2 * T::splat(1.0 / 6.0) + x2 * x2 * T::splat(1.0 / 120.0)), one - x2 * T::splat(0.5) + x2 * x2 * T::splat(1.0 / 24.0))
 }
 /// Rotation by `angle` (rad) about the unit vector `axis`.
 #[inline]
@@ -118,15 +128,15 @@ pub fn quat_from_rotvec(w: Vec3) -> Quat {
     }
 }
 /// v' = q v q*.
-#[inline]
-pub fn rotate(q: Quat, v: Vec3) -> Vec3 {
+#[inline(always)]
+pub fn rotate<T: Real>(q: [T; 4], v: [T; 3]) -> [T; 3] {
     let u = [q[1], q[2], q[3]];
-    let t = scale(cross(u, v), 2.0);
+    let t = scale(cross(u, v), T::splat(2.0));
     add(add(v, scale(t, q[0])), cross(u, t))
 }
 /// v' = q* v q (world to body).
-#[inline]
-pub fn rotate_inv(q: Quat, v: Vec3) -> Vec3 {
+#[inline(always)]
+pub fn rotate_inv<T: Real>(q: [T; 4], v: [T; 3]) -> [T; 3] {
     rotate(quat_conj(q), v)
 }
 /// Rotation matrix (row-major) of a unit quaternion.

@@ -11,7 +11,7 @@ use crate::contact::hertz_mindlin::normal_tangential;
 use crate::contact::rolling::constant_torque;
 use crate::contact::{contact_force, has_history, strain_energy, ContactHistory, ContactKinematics, HertzMindlin, MaterialPair, PairHistory, PairParams};
 use crate::forces::Context;
-use crate::lanes::{LaneMask, Lanes, Real, WIDTH};
+use crate::lanes::{lane_of, lanes, vec_lanes, LaneMask, Lanes, Real, WIDTH};
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::sphere_view::SphereView;
@@ -69,22 +69,6 @@ impl Side<f64> {
     fn of(v: &SphereView) -> Self {
         Side { pos: v.pos, radius: v.radius, centre: v.centre, inv_mass: v.inv_mass, vel: v.vel, inv_inertia: v.inv_inertia, omega: v.omega, single: v.single }
     }
-}
-
-#[inline(always)]
-fn lanes(f: impl Fn(usize) -> f64) -> Lanes {
-    Lanes(from_fn(f))
-}
-
-#[inline(always)]
-fn vec_lanes(f: impl Fn(usize) -> Vec3) -> [Lanes; 3] {
-    let v: [Vec3; WIDTH] = from_fn(f);
-    from_fn(|c| lanes(|l| v[l][c]))
-}
-
-#[inline(always)]
-fn lane_of(v: [Lanes; 3], l: usize) -> Vec3 {
-    [v[0].0[l], v[1].0[l], v[2].0[l]]
 }
 
 impl Side<Lanes> {

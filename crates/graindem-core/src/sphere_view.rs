@@ -3,7 +3,8 @@
 //! twenty values from separate arrays, each behind its own bounds check.
 use std::time::{Duration, Instant};
 
-use crate::integrate::kick_drift_body;
+use crate::integrate::{is_isotropic, kick_drift_body, kick_drift_clumps};
+use crate::lanes::WIDTH;
 use crate::math::*;
 use crate::parallel::{split_mut, IntoParts, Team};
 use crate::part_balance::PartBalance;
@@ -38,6 +39,12 @@ pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
     } else {
         add(centre, rotate(orient, offset))
     }
+}
+
+/// The first WIDTH values of a slice, as an array.
+#[inline(always)]
+fn copy<T: Copy>(v: &[T]) -> [T; WIDTH] {
+    std::array::from_fn(|g| v[g])
 }
 
 /// The first half of a velocity-Verlet step ([`integrate::kick_drift_body`]) with its half
@@ -86,16 +93,11 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         let started = timed.then(Instant::now);
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
         let mut stale = count_changed;
-        for k in 0..x.len() {
-            let i = b0 + k;
-            // The body is moved in copies and its spheres read the copies: read back from the
-            // arrays just written, a value stalled on its own stores (the quaternion's load cost
-            // 17 % of the refresh on a bed of spheres).
-            let (mut xk, mut vk, mut qk, mut lk, mut wk) = (x[k], v[k], q[k], l[k], w[k]);
-            if let Some(d) = drift {
-                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
-                (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
-            }
+        // Body i's spheres moved with it (position `xk`, orientation `qk`, velocity `vk`, spin
+        // `wk`): the copies the body was moved in, not its arrays just written (read back, a
+        // value stalled on its own stores: the quaternion's load cost 17 % of the refresh on
+        // a bed of spheres).
+        let mut move_spheres = |i: usize, xk: Vec3, qk: Quat, vk: Vec3, wk: Vec3| {
             for sk in first[i] as usize..(first[i] + count[i]) as usize {
                 let (p, view) = (&mut sphere_pos[sk - s0], &mut sphere_views[sk - s0]);
                 *p = world_position(xk, qk, offset[sk]);
@@ -116,6 +118,32 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
                 }
                 stale |= !count_changed && norm2(sub(*p, ref_pos[sk])) > lim2;
             }
+        };
+        let mut k = 0;
+        while k < x.len() {
+            let i = b0 + k;
+            // Clumps in runs of WIDTH are turned side by side (a clump's free rotation is a chain
+            // of some sixty dependent operations): the same operations, so the same bits.
+            if let Some(d) = drift.filter(|_| k + WIDTH <= x.len() && (i..i + WIDTH).all(|b| !is_isotropic(inertia[b], count[b]))) {
+                let run = k..k + WIDTH;
+                let (mut xs, mut vs, mut qs, mut ls, mut ws) = (copy(&x[run.clone()]), copy(&v[run.clone()]), copy(&q[run.clone()]), copy(&l[run.clone()]), copy(&w[run.clone()]));
+                let (ib, fb, tb, mb) = (copy(&inertia[i..i + WIDTH]), copy(&force[i..i + WIDTH]), copy(&torque[i..i + WIDTH]), copy(&mass[i..i + WIDTH]));
+                if kick_drift_clumps(&mut xs, &mut vs, &mut qs, &mut ls, &mut ws, &ib, &fb, &tb, &mb, d.half_kick, d.dt) {
+                    for g in 0..WIDTH {
+                        (x[k + g], v[k + g], q[k + g], l[k + g], w[k + g]) = (xs[g], vs[g], qs[g], ls[g], ws[g]);
+                        move_spheres(i + g, xs[g], qs[g], vs[g], ws[g]);
+                    }
+                    k += WIDTH;
+                    continue;
+                }
+            }
+            let (mut xk, mut vk, mut qk, mut lk, mut wk) = (x[k], v[k], q[k], l[k], w[k]);
+            if let Some(d) = drift {
+                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
+                (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
+            }
+            move_spheres(i, xk, qk, vk, wk);
+            k += 1;
         }
         (stale, started.map_or(Duration::ZERO, |t| t.elapsed()))
     });

@@ -73,7 +73,7 @@ impl Bodies {
     }
     /// The same from L already in the body frame.
     #[inline]
-    pub fn omega_from_body_momentum(orient: Quat, inertia: Vec3, lb: Vec3) -> Vec3 {
+    pub fn omega_from_body_momentum<T: Real>(orient: [T; 4], inertia: [T; 3], lb: [T; 3]) -> [T; 3] {
         rotate(orient, [lb[0] / inertia[0], lb[1] / inertia[1], lb[2] / inertia[2]])
     }
     /// L = Q I Qᵀ ω.
