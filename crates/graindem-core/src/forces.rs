@@ -17,7 +17,7 @@ use crate::parallel::{split_mut, IntoParts, LoopPieces, Team};
 use crate::part_balance::PartBalance;
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
-use crate::wall_contacts::{sphere_walls, SphereWallContacts, WallScratch, WallStep};
+use crate::wall_contacts::{part_walls, SphereWallContacts, WallScratch, WallStep};
 
 /// The contact pass's per-body constant rolling torques and the scratch of its parts, kept
 /// from step to step for their capacity.
@@ -177,11 +177,7 @@ pub(crate) fn contact_forces(
                 sums.start(k, ctx.gravity, mass[b0 + k]);
             }
             let mut too_deep = false;
-            scratch.start_step();
-            for (k, contacts) in wc.iter_mut().enumerate() {
-                let s = cuts[p] + k;
-                too_deep |= sphere_walls(ctx, ws, s, &ctx.views[s], contacts, scratch);
-            }
+            too_deep |= part_walls(ctx, ws, cuts[p], wc, scratch);
             // First the crossing entries of earlier parts that name this part's spheres, in list
             // order: with one part, too, they come before any of the part's own entries.
             let mut crossing = crossing.iter().flat_map(|c| c.iter()).peekable();

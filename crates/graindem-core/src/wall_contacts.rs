@@ -6,12 +6,17 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thin_vec::ThinVec;
 
-use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, PairParams};
+use std::array::from_fn;
+
+use crate::contact::hertz_mindlin::normal_tangential;
+use crate::contact::rolling::constant_torque;
+use crate::contact::{contact_force, strain_energy, ContactForce, ContactHistory, ContactKinematics, HertzMindlin, PairParams};
 use crate::forces::Context;
 use crate::geometry::{Wall, WallHit};
+use crate::lanes::{lane_of, lanes, vec_lanes, WIDTH};
+use crate::material::RollingModel;
 use crate::math::*;
 use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential};
-use crate::sphere_view::SphereView;
 
 /// A contact of one sphere with a wall, with its history.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
@@ -70,22 +75,18 @@ impl<'a> WallStep<'a> {
     }
 }
 
-/// Buffers one thread reuses from sphere to sphere.
+/// Buffers one thread reuses from step to step.
 #[derive(Clone, Default)]
 pub(crate) struct WallScratch {
     triangles: Vec<u32>,
     hits: Vec<WallHit>,
-    /// The sphere's contacts of the last step, read for their history.
-    old: SphereWallContacts,
-    /// The loads this thread's spheres put on the walls this step, in sphere order (cleared by
-    /// [`WallScratch::start_step`]), for [`wall_loads`].
+    /// The part's wall contacts of this step, in sphere order, before and after their law.
+    jobs: Vec<WallJob>,
+    /// Positions in `jobs` of the contacts left to the lanes.
+    queued: Vec<u32>,
+    /// The loads this thread's spheres put on the walls this step, in sphere order, for
+    /// [`wall_loads`].
     loads: Vec<WallLoad>,
-}
-
-impl WallScratch {
-    pub(crate) fn start_step(&mut self) {
-        self.loads.clear();
-    }
 }
 
 /// What one wall contact puts on its wall: the reaction and its torque about the wall's pivot.
@@ -98,17 +99,81 @@ struct WallLoad {
     torque: Vec3,
 }
 
-/// The wall contacts of sphere `s` (view `v`), replacing its last step's in `contacts`.
-/// Returns true if an overlap is too deep.
-pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereView, contacts: &mut SphereWallContacts, scratch: &mut WallScratch) -> bool {
+/// A wall contact of this step: what its law reads, then what it gives.
+#[derive(Clone, Copy)]
+struct WallJob {
+    /// The sphere, as an index into the part's spheres.
+    sphere: u32,
+    wall: u32,
+    feature: u32,
+    k: ContactKinematics,
+    hm: HertzMindlin,
+    rolling_friction: f64,
+    point: Vec3,
+    /// From the body's centre of mass to the contact point.
+    rho: Vec3,
+    radius: f64,
+    history: ContactHistory,
+    /// The law's result, and the sphere's share of the strain energy (J).
+    force: ContactForce,
+    energy: f64,
+}
+
+/// The wall contacts of a part's spheres, from sphere `s0` on, replacing their last step's in
+/// `contacts` (one per sphere). Found sphere by sphere; the contacts whose law fits the lanes
+/// (see [`MaterialPair::fits_lanes`]) are then computed [`WIDTH`] at a time, through the same
+/// code as one at a time, so a contact gets the same bits either way (tested). Returns true if
+/// an overlap is too deep.
+pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut [SphereWallContacts], scratch: &mut WallScratch) -> bool {
+    let WallScratch { triangles, hits, jobs, queued, loads } = scratch;
+    jobs.clear();
+    queued.clear();
+    loads.clear();
+    let mut too_deep = false;
+    for (k, contacts) in contacts.iter_mut().enumerate() {
+        let before = jobs.len();
+        too_deep |= find_wall_contacts(ctx, ws, s0 + k, k as u32, contacts, triangles, hits, jobs, queued);
+        if jobs.len() == before {
+            contacts.clear();
+        }
+    }
+    compute_queued(ctx, jobs, queued);
+    // The contacts in place of the last step's, sphere by sphere (each sphere's jobs follow
+    // one another), and their loads on the walls.
+    let mut last = None;
+    for job in jobs.iter() {
+        let sphere = &mut contacts[job.sphere as usize];
+        if last != Some(job.sphere) {
+            sphere.clear();
+            last = Some(job.sphere);
+        }
+        let f = job.force;
+        let lever = cross(job.rho, f.force);
+        let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, job.radius)) } else { (add(lever, f.rolling), ZERO) };
+        // Most spheres at a wall touch one: room for one more contact at a time (a
+        // vector's first growth makes room for four).
+        if sphere.len() == sphere.capacity() {
+            sphere.reserve_exact(1);
+        }
+        sphere.push(WallContact { wall: job.wall, feature: job.feature, history: job.history, force: f.force, torque_body, rolling, point: job.point, energy: job.energy });
+        let on_wall = scale(f.force, -1.0);
+        let pivot = ws.walls[job.wall as usize].motion.pivot_world();
+        loads.push(WallLoad { wall: job.wall, force: on_wall, torque: cross(sub(job.point, pivot), on_wall) });
+    }
+    too_deep
+}
+
+/// The wall contacts of sphere `s` (index `k` in its part; `last`: its contacts of the last
+/// step, read for their histories) as jobs: those whose law fits the lanes queued, the others
+/// computed here. Returns true if an overlap is too deep.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &SphereWallContacts, triangles: &mut Vec<u32>, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
     let near = ws.near[s];
     if near == 0 && !ws.test_all {
-        contacts.clear();
         return false;
     }
-    let WallScratch { triangles, hits, old, loads } = scratch;
-    std::mem::swap(contacts, old);
-    contacts.clear();
+    let v = &ctx.views[s];
     let mut too_deep = false;
     let (c, r) = (v.pos, v.radius);
     for (wi, w) in ws.walls.iter().enumerate() {
@@ -120,45 +185,85 @@ pub(crate) fn sphere_walls(ctx: &Context, ws: &WallStep, s: usize, v: &SphereVie
         w.hits_placed(c, r, ws.now[wi].displaced, triangles, hits);
         for hit in hits.iter() {
             too_deep |= hit.overlap > ctx.max_overlap * r;
-            let mut hist = old.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
+            let history = last.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
             let mp = ctx.pair(v.material, w.material);
             // Contact point halfway into the overlap, as for sphere pairs: the lever arm of the
             // tangential force is R − δ/2.
-            let cp = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
-            let rho = sub(cp, v.centre);
+            let point = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
+            let rho = sub(point, v.centre);
             let m_star = 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal);
             let m_star_t = 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho);
-            let p = PairParams {
+            let vp = add(v.vel, cross(v.omega, rho));
+            let vw = w.motion.point_velocity(ws.now[wi].velocity, point);
+            let kin = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
+            let mut job = WallJob {
+                sphere: k,
+                wall: wi as u32,
+                feature: hit.feature,
+                k: kin,
                 hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
                 rolling_friction: mp.rolling_friction,
-                rolling_model: mp.rolling_model,
-                rolling_damping: mp.rolling_damping,
-                rolling_inertia_contact: inertia_about_contact(v),
+                point,
+                rho,
+                radius: r,
+                history,
+                force: ContactForce::default(),
+                energy: 0.0,
             };
-            let vp = add(v.vel, cross(v.omega, rho));
-            let vw = w.motion.point_velocity(ws.now[wi].velocity, cp);
-            let k = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
-            let f = contact_force(&k, &p, &mut hist, ctx.dt);
-            hist.overlap = hit.overlap;
-            let energy = if mp.breakable {
-                let (un, ut) = strain_energy(&p, hit.overlap, &hist);
-                mp.share * (un + mp.shear_fraction.0 * ut)
+            if mp.fits_lanes() {
+                job.force.constant_torque = mp.rolling_model == RollingModel::Cdt;
+                queued.push(jobs.len() as u32);
             } else {
-                0.0
-            };
-            let lever = cross(rho, f.force);
-            let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
-            // Most spheres at a wall touch one: room for one more contact at a time (a
-            // vector's first growth makes room for four).
-            if contacts.len() == contacts.capacity() {
-                contacts.reserve_exact(1);
+                let p = PairParams {
+                    hm: job.hm,
+                    rolling_friction: mp.rolling_friction,
+                    rolling_model: mp.rolling_model,
+                    rolling_damping: mp.rolling_damping,
+                    rolling_inertia_contact: inertia_about_contact(v),
+                };
+                job.force = contact_force(&kin, &p, &mut job.history, ctx.dt);
+                if mp.breakable {
+                    let (un, ut) = strain_energy(&p, hit.overlap, &job.history);
+                    job.energy = mp.share * (un + mp.shear_fraction.0 * ut);
+                }
             }
-            contacts.push(WallContact { wall: wi as u32, feature: hit.feature, history: hist, force: f.force, torque_body, rolling, point: cp, energy });
-            let on_wall = scale(f.force, -1.0);
-            loads.push(WallLoad { wall: wi as u32, force: on_wall, torque: cross(sub(cp, w.motion.pivot_world()), on_wall) });
+            job.history.overlap = hit.overlap;
+            jobs.push(job);
         }
     }
     too_deep
+}
+
+/// The queued jobs, [`WIDTH`] at a time: Hertz–Mindlin with the constant (or no) rolling
+/// torque, as [`contact_force`] computes it one at a time.
+fn compute_queued(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
+    for chunk in queued.chunks(WIDTH) {
+        // A short last chunk repeats its last job in the spare lanes; their results are dropped.
+        let j: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize);
+        let job: [&WallJob; WIDTH] = from_fn(|l| &jobs[j[l]]);
+        let k = ContactKinematics {
+            normal: vec_lanes(|l| job[l].k.normal),
+            overlap: lanes(|l| job[l].k.overlap),
+            rel_vel: vec_lanes(|l| job[l].k.rel_vel),
+            rel_omega: vec_lanes(|l| job[l].k.rel_omega),
+        };
+        let hm = HertzMindlin {
+            e_star: lanes(|l| job[l].hm.e_star),
+            g_star: lanes(|l| job[l].hm.g_star),
+            r_star: lanes(|l| job[l].hm.r_star),
+            m_star: lanes(|l| job[l].hm.m_star),
+            m_star_t: lanes(|l| job[l].hm.m_star_t),
+            damping: lanes(|l| job[l].hm.damping),
+            friction: lanes(|l| job[l].hm.friction),
+        };
+        let mut xi = vec_lanes(|l| job[l].history.tangential);
+        let nt = normal_tangential(&k, &hm, &mut xi, ctx.dt);
+        let rolling = constant_torque(&k, lanes(|l| job[l].rolling_friction), nt.normal_force);
+        for (l, &e) in chunk.iter().enumerate() {
+            let job = &mut jobs[e as usize];
+            (job.force.force, job.force.rolling, job.history.tangential) = (lane_of(nt.force, l), lane_of(rolling, l), lane_of(xi, l));
+        }
+    }
 }
 
 /// The walls' loads: the reaction of each wall contact, added in sphere order (the parts'
@@ -197,4 +302,76 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
             },
         )
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact::MaterialPair;
+    use crate::geometry::{BoxInside, Plane, WallShape};
+    use crate::material::{Interaction, Material};
+    use crate::parallel::LoopPieces;
+    use crate::sphere_view::SphereView;
+
+    /// Spheres in the corner of a box standing on a plane, touching one to three of its faces
+    /// and the plane: single ones and clump members, slow and fast, spinning or not.
+    fn spheres_at_walls() -> Vec<SphereView> {
+        (0..13)
+            .map(|k| {
+                let (r, f) = (1e-3 + 1e-4 * k as f64, k as f64);
+                let depth = 1e-6 * (1.0 + (k % 4) as f64); // into each face it reaches
+                let pos = [r - depth, if k % 2 == 0 { r - depth } else { 5e-3 }, if k % 3 == 0 { 0.01 } else { r - depth }];
+                SphereView {
+                    pos,
+                    radius: r,
+                    centre: if k % 3 == 1 { add(pos, [2e-4, -1e-4, 3e-4]) } else { pos },
+                    inv_mass: 1.0 / (2e-5 + 1e-6 * f),
+                    vel: [0.3 * (f - 6.0) / 6.0, if k % 5 == 0 { 2.0 } else { -0.05 }, -0.01 * f],
+                    inv_inertia: 1.0 / (1e-11 * (1.0 + 0.1 * f)),
+                    omega: if k % 4 == 0 { ZERO } else { [30.0 - f, 5.0 * f, -20.0] },
+                    material: 0,
+                    single: k % 3 != 1,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn lanes_give_the_bits_of_one_wall_contact_at_a_time() {
+        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
+        let steel = Material::new("steel", 7800.0, 8e10, 0.3).unwrap();
+        let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
+        let lanes_pair = MaterialPair::new(&wheat, &steel, &it);
+        // The same law, breakable: it no longer fits the lanes and goes one contact at a time
+        // (its strain energy aside, the same numbers).
+        let one_pair = MaterialPair { breakable: true, ..lanes_pair };
+        assert!(lanes_pair.fits_lanes() && !one_pair.fits_lanes());
+        let mut walls = vec![
+            Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1),
+            Wall::new(WallShape::Plane(Plane { point: [0.0, 0.0, 1e-6], normal: [0.0, 0.0, 1.0] }), 1),
+        ];
+        walls[1].motion.omega = [0.0, 0.0, 3.0]; // a turning plate
+        let views = spheres_at_walls();
+        let near = vec![WallMask::MAX; views.len()];
+        let run = |mp: MaterialPair| {
+            let table = vec![None, Some(mp), Some(mp), None];
+            let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: mp.breakable, gravity: ZERO, kick: None };
+            let ws = WallStep::new(&walls, 0.0, &near);
+            let (mut contacts, mut scratch) = (vec![SphereWallContacts::new(); views.len()], WallScratch::default());
+            // Two steps: the second reads the histories of the first.
+            let mut steps = Vec::new();
+            for _ in 0..2 {
+                assert!(!part_walls(&ctx, &ws, 0, &mut contacts, &mut scratch));
+                let loads: Vec<(u32, Vec3, Vec3)> = scratch.loads.iter().map(|l| (l.wall, l.force, l.torque)).collect();
+                let all: Vec<_> = contacts.iter().flatten().map(|c| (c.wall, c.feature, c.history, c.force, c.torque_body, c.rolling, c.point)).collect();
+                steps.push((all, loads));
+            }
+            steps
+        };
+        let (lanes, one) = (run(lanes_pair), run(one_pair));
+        assert_eq!(lanes, one);
+        let contacts = &lanes[1].0;
+        assert!(contacts.len() > 2 * WIDTH + 1, "several vectors and a short one ({} contacts)", contacts.len());
+        assert!(contacts.iter().any(|c| c.2.tangential != ZERO) && contacts.iter().any(|c| c.5 != ZERO), "histories and rolling torques are covered");
+    }
 }
