@@ -5,9 +5,14 @@ The scene (issue 5): N monodisperse spheres, R = 2 mm, ρ = 1300 kg/m³, G = 6.4
 tangential history, box walls of the same material, gravity, dt = 20 % of the Rayleigh time,
 skin 0.4 mm. Both codes start from the same simple-cubic lattice (spacing 2.2 R, every other
 layer shifted), settle for the same number of steps, and are then timed over the same windows
-of steps (--repeat of them, 3 by default; each code's best window is its speed, the slowest is
-shown beside it: the machine is shared). The beds are compared (spheres in contact per sphere,
-bed height, bottom-wall load against the weight) so the throughputs are for the same physics.
+of steps (--repeat rounds, 3 by default). The machine is shared and its speed drifts, so
+LIGGGHTS on one core and graindem stay alive side by side after settling (together, one core
+each) and take their windows in turns: each round times LIGGGHTS, graindem on one thread and
+graindem on two, one after the other, alone on the machine. Each code's best window is its
+speed, the slowest is shown beside it, and the ratios are also given round by round (their
+median). LIGGGHTS on two MPI ranks runs on its own afterwards (a waiting rank would spin). The
+beds are compared (spheres in contact per sphere, bed height, bottom-wall load against the
+weight) so the throughputs are for the same physics.
 
 --grains N adds the multi-sphere scene: N wheat grains of 5 spheres (gd.Clump.ellipsoid of
 6.35 x 3.50 x 2.83 mm, the same sphere positions and radii given to LIGGGHTS' fix
@@ -162,6 +167,17 @@ thermo {thermo}
 run {settle}
 {timed_runs}"""
 
+# Windows taken in turns with graindem: each waits for its go file (asleep), then says it is done.
+LIGGGHTS_TURNS = """shell touch settled
+variable k loop {repeat}
+label window
+shell bash -c "while [ ! -e go_$k ]; do sleep 0.02; done"
+run {steps}
+shell touch done_$k
+next k
+jump SELF window
+"""
+
 
 def write_data(path: Path, pos: np.ndarray, w: float, h: float) -> None:
     lines = ["graindem lattice", "", f"{len(pos)} atoms", "1 atom types", "",
@@ -171,38 +187,51 @@ def write_data(path: Path, pos: np.ndarray, w: float, h: float) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def liggghts_deck(d: Path, scene: str, n: int, settle: int, steps: int, repeat: int, turns: bool) -> None:
+    """Write LIGGGHTS' input for the sphere lattice (n spheres) or n grains into d: settle,
+    then `repeat` timed windows of `steps` steps, in turns with graindem if `turns`."""
+    timed = LIGGGHTS_TURNS.format(repeat=repeat, steps=steps) if turns else f"run {steps}\n" * repeat
+    keys = dict(skin=SKIN, young=2 * G * (1 + NU), nu=NU, e=E_REST, mu=MU, mur=MU_R, rho=RHO,
+                thermo=steps, settle=settle, timed_runs=timed, n=n)
+    if scene == "spheres":
+        pos, w = lattice(n)
+        h = pos[:, 2].max() + 4 * R
+        write_data(d / "bed.data", pos, w, h)
+        deck = LIGGGHTS_HEAD + LIGGGHTS_SPHERES + LIGGGHTS_RUN
+        keys.update(w=w, dt=rayleigh_dt(), domain=f"read_data {d / 'bed.data'}")
+    else:
+        _, w, fill, h = grain_box(n)
+        spheres = " ".join(f"{v:.9e}" for row in grain_clump().spheres for v in row)
+        deck = LIGGGHTS_HEAD + LIGGGHTS_GRAINS + LIGGGHTS_RUN
+        keys.update(w=w, fill=fill, dt=grain_dt(), nspheres=GRAIN[3], spheres=spheres,
+                    domain=f"region box block 0 {w} 0 {w} 0 {h} units box\ncreate_box 1 box")
+    (d / "in.bed").write_text(deck.format(**keys))
+
+
+def liggghts_command(exe: str, ranks: int) -> list[str]:
+    cmd = [exe, "-in", "in.bed", "-log", "log.bed", "-echo", "none"]
+    return ["mpirun", "--allow-run-as-root", "-np", str(ranks)] + cmd if ranks > 1 else cmd
+
+
+def liggghts_result(d: Path, out: subprocess.CompletedProcess, rss: float | None) -> dict:
+    """The timed windows and the bed at the end, from the log of a LIGGGHTS run in d."""
+    if out.returncode != 0:
+        raise RuntimeError(f"LIGGGHTS failed: {out.stderr[-2000:]} {out.stdout[-2000:]}")
+    log = (d / "log.bed").read_text()
+    loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", log)
+    thermo = re.findall(r"^\s*(\d+)\s+(\d+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s*$", log, re.M)
+    last = thermo[-1]
+    return {"seconds": [float(loop[0]) for loop in loops[1:]], "spheres": int(loops[-1][3]), "contacts_per_sphere": float(last[3]),
+            "bed_height": float(last[4]) + R, "rss_mb": rss}
+
+
 def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: int, repeat: int) -> dict:
-    """One LIGGGHTS run of the sphere lattice (n spheres) or of n grains: settle, then `repeat`
-    timed windows of `steps` steps."""
+    """One LIGGGHTS run on its own: settle, then `repeat` timed windows of `steps` steps."""
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
-        keys = dict(skin=SKIN, young=2 * G * (1 + NU), nu=NU, e=E_REST, mu=MU, mur=MU_R, rho=RHO,
-                    thermo=steps, settle=settle, timed_runs=f"run {steps}\n" * repeat, n=n)
-        if scene == "spheres":
-            pos, w = lattice(n)
-            h = pos[:, 2].max() + 4 * R
-            write_data(d / "bed.data", pos, w, h)
-            deck = LIGGGHTS_HEAD + LIGGGHTS_SPHERES + LIGGGHTS_RUN
-            keys.update(w=w, dt=rayleigh_dt(), domain=f"read_data {d / 'bed.data'}")
-        else:
-            _, w, fill, h = grain_box(n)
-            spheres = " ".join(f"{v:.9e}" for row in grain_clump().spheres for v in row)
-            deck = LIGGGHTS_HEAD + LIGGGHTS_GRAINS + LIGGGHTS_RUN
-            keys.update(w=w, fill=fill, dt=grain_dt(), nspheres=GRAIN[3], spheres=spheres,
-                        domain=f"region box block 0 {w} 0 {w} 0 {h} units box\ncreate_box 1 box")
-        (d / "in.bed").write_text(deck.format(**keys))
-        cmd = [exe, "-in", "in.bed", "-log", "log.bed", "-echo", "none"]
-        if ranks > 1:
-            cmd = ["mpirun", "--allow-run-as-root", "-np", str(ranks)] + cmd
-        out, rss = run_child(cmd, cwd=d)
-        if out.returncode != 0:
-            raise RuntimeError(f"LIGGGHTS failed: {out.stderr[-2000:]} {out.stdout[-2000:]}")
-        log = (d / "log.bed").read_text()
-        loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", log)
-        thermo = re.findall(r"^\s*(\d+)\s+(\d+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s*$", log, re.M)
-        last = thermo[-1]
-        return {"seconds": [float(loop[0]) for loop in loops[1:]], "spheres": int(loops[-1][3]), "contacts_per_sphere": float(last[3]),
-                "bed_height": float(last[4]) + R, "rss_mb": rss if ranks == 1 else None}
+        liggghts_deck(d, scene, n, settle, steps, repeat, turns=False)
+        out, rss = run_child(liggghts_command(exe, ranks), cwd=d)
+        return liggghts_result(d, out, rss if ranks == 1 else None)
 
 
 def graindem_scene(scene: str, n: int, threads: int):
@@ -232,23 +261,34 @@ def graindem_scene(scene: str, n: int, threads: int):
     return sim, floor
 
 
-def run_graindem_child(scene: str, n: int, settle: int, steps: int, threads: int, repeat: int) -> None:
-    """In a child process: build and settle one graindem run, time `repeat` windows of `steps`
-    steps; print the result as JSON."""
+def run_graindem_child(scene: str, n: int, settle: int, steps: int, repeat: int, turns: str) -> None:
+    """In a child process: build and settle one graindem run on one thread, say so (file
+    `settled_g` in the folder `turns`), then for each go file `go_gK` run a window of `steps`
+    steps on the threads the file names and say it is done (`done_gK`); print the results as
+    JSON."""
     before = peak_rss_mb(os.getpid())   # Python, numpy and graindem, before any particle
-    sim, floor = graindem_scene(scene, n, threads)
+    sim, floor = graindem_scene(scene, n, 1)
     sim.run(steps=settle)
-    secs = []
-    for _ in range(repeat):
+    folder = Path(turns)
+    (folder / "settled_g").touch()
+    secs: dict[int, list[float]] = {}
+    spheres = n if scene == "spheres" else n * GRAIN[3]
+    for k in range(1, 2 * repeat + 1):
+        go = folder / f"go_g{k}"
+        while not go.exists():
+            time.sleep(0.02)
+        threads = int(go.read_text())
+        sim.threads = threads
         t0 = time.perf_counter()
         sim.run(steps=steps)
-        secs.append(time.perf_counter() - t0)
-    pairs, _ = sim.contact_statistics()
-    spheres = n if scene == "spheres" else n * GRAIN[3]
-    weight = sim.masses().sum() * 9.81
-    print(json.dumps({"seconds": secs, "spheres": spheres, "contacts_per_sphere": 2 * pairs / spheres,
-                      "bed_height": bed_height(scene, sim),
-                      "bottom_load_over_weight": floor.force[2] / -weight, "rss_before_particles_mb": before}))
+        secs.setdefault(threads, []).append(time.perf_counter() - t0)
+        if k == repeat:
+            # The bed as old as LIGGGHTS' at its end (settle + repeat windows): compared with it.
+            pairs, _ = sim.contact_statistics()
+            bed = {"contacts_per_sphere": 2 * pairs / spheres, "bed_height": bed_height(scene, sim),
+                   "bottom_load_over_weight": floor.force[2] / -(sim.masses().sum() * 9.81)}
+        (folder / f"done_g{k}").touch()
+    print(json.dumps({"seconds": secs, "spheres": spheres, **bed, "rss_before_particles_mb": before}))
 
 
 def bed_height(scene: str, sim) -> float:
@@ -267,44 +307,108 @@ def bed_height(scene: str, sim) -> float:
     return float((positions[:, 2:3] + third_row @ offsets.T).max()) + R
 
 
-def run_graindem(scene: str, n: int, settle: int, steps: int, threads: int, repeat: int) -> dict:
-    out, rss = run_child([sys.executable, __file__, "--child", scene, str(n), str(settle), str(steps), str(threads), str(repeat)])
-    if out.returncode != 0:
-        raise RuntimeError(f"graindem run failed: {out.stderr[-2000:]}")
-    return {**json.loads(out.stdout.strip().splitlines()[-1]), "rss_mb": rss}
+class Child:
+    """A child process writing to temporary files, its peak resident memory polled."""
+
+    def __init__(self, cmd: list[str], cwd=None):
+        self.out, self.err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+        self.proc = subprocess.Popen(cmd, cwd=cwd, stdout=self.out, stderr=self.err, text=True)
+        self.peak = 0.0
+
+    def poll(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.peak = max(self.peak, peak_rss_mb(self.proc.pid))
+            except (OSError, AttributeError):   # exited between poll() and the read
+                pass
+        elif self.proc.returncode != 0:
+            self.err.seek(0)
+            raise RuntimeError(f"{self.proc.args[0]} failed: {self.err.read()[-2000:]}")
+
+    def finish(self) -> subprocess.CompletedProcess:
+        while self.proc.poll() is None:
+            self.poll()
+            time.sleep(0.05)
+        self.out.seek(0)
+        self.err.seek(0)
+        return subprocess.CompletedProcess(self.proc.args, self.proc.returncode, self.out.read(), self.err.read())
+
+
+def wait_for(path: Path, children: list[Child]) -> None:
+    while not path.exists():
+        for c in children:
+            c.poll()
+        time.sleep(0.02)
+
+
+def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: int) -> tuple[dict, dict, dict]:
+    """LIGGGHTS on one core and graindem settle side by side (one core each), then take their
+    timed windows in turns, alone on the machine: per round LIGGGHTS, graindem on one thread,
+    graindem on two (the order reversed every other round). LIGGGHTS', graindem's one-thread
+    and two-thread results."""
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        liggghts_deck(d, scene, n, settle, steps, repeat, turns=True)
+        lig = Child(liggghts_command(exe, 1), cwd=d)
+        gd_child = Child([sys.executable, __file__, "--child", scene, str(n), str(settle), str(steps), str(repeat), str(d)])
+        for settled in ("settled", "settled_g"):
+            wait_for(d / settled, [lig, gd_child])
+        g_turn = 0
+        for k in range(1, repeat + 1):
+            turns = ["lig", 1, 2] if k % 2 else [2, 1, "lig"]
+            for who in turns:
+                if who == "lig":
+                    (d / f"go_{k}").touch()
+                    wait_for(d / f"done_{k}", [lig, gd_child])
+                else:
+                    g_turn += 1
+                    (d / f"go_g{g_turn}").write_text(str(who))
+                    wait_for(d / f"done_g{g_turn}", [lig, gd_child])
+        lig_out, g_out = lig.finish(), gd_child.finish()
+        if g_out.returncode != 0:
+            raise RuntimeError(f"graindem run failed: {g_out.stderr[-2000:]}")
+        g = json.loads(g_out.stdout.strip().splitlines()[-1])
+        g1 = {**g, "seconds": g["seconds"]["1"], "rss_mb": gd_child.peak}
+        g2 = {**g, "seconds": g["seconds"]["2"], "rss_mb": None}
+        return liggghts_result(d, lig_out, lig.peak), g1, g2
 
 
 def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) -> None:
-    rows = [("LIGGGHTS 3.8", 1, run_liggghts(exe, scene, n, settle, steps, 1, repeat))]
+    lig1, g1, g2 = run_in_turns(exe, scene, n, settle, steps, repeat)
+    rows = [("LIGGGHTS 3.8", 1, lig1)]
     if shutil.which("mpirun"):
         rows.append(("LIGGGHTS 3.8 (MPI)", 2, run_liggghts(exe, scene, n, settle, steps, 2, repeat)))
-    rows += [("graindem", t, run_graindem(scene, n, settle, steps, t, repeat)) for t in (1, 2)]
+    rows += [("graindem", 1, g1), ("graindem", 2, g2)]
     label = f"{n} spheres" if scene == "spheres" else f"{n} grains x {GRAIN[3]} spheres"
-    # This machine is shared: each code's best window is its speed, the slowest shows the noise.
-    print(f"\n{label}: {settle} steps to settle, then {repeat} timed window(s) of {steps}; the best and the slowest")
+    print(f"\n{label}: {settle} steps to settle, then {repeat} rounds of timed windows of {steps} steps "
+          f"(LIGGGHTS on one core and graindem in turns); the best window and the slowest")
     print(f"{'code':<22}{'ranks/threads':>14}{'sphere-steps/s':>16}{'slowest':>11}{'contacts/sphere':>17}{'bed height mm':>15}{'peak RSS MB':>13}")
     for name, k, r in rows:
         best, slowest = (r["spheres"] * steps / f(r["seconds"]) for f in (min, max))
         rss = "-" if r["rss_mb"] is None else f"{r['rss_mb']:.0f}"
         print(f"{name:<22}{k:>14}{best:>16.3e}{slowest:>11.2e}{r['contacts_per_sphere']:>17.2f}{1e3 * r['bed_height']:>15.2f}{rss:>13}")
-    lig1, g1, g2 = rows[0][2], rows[-2][2], rows[-1][2]
     t_lig1, t_g1, t_g2 = (min(r["seconds"]) for r in (lig1, g1, g2))
-    print(f"graindem/LIGGGHTS (1 core): {t_lig1 / t_g1:.2f}x; graindem 2 threads / 1 thread: {t_g1 / t_g2:.2f}x; "
-          f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f}; "
+    # Round by round: the windows of one round are seconds apart, so they share the machine's state.
+    per_round = [sorted(a / b for a, b in zip(lig1["seconds"], g1["seconds"])), sorted(a / b for a, b in zip(g1["seconds"], g2["seconds"]))]
+    median = [float(np.median(r)) for r in per_round]
+    print(f"graindem/LIGGGHTS (1 core): {t_lig1 / t_g1:.2f}x best windows, {median[0]:.2f}x median of the rounds "
+          f"({', '.join(f'{x:.2f}' for x in per_round[0])}); graindem 2 threads / 1 thread: {t_g1 / t_g2:.2f}x best, "
+          f"{median[1]:.2f}x median ({', '.join(f'{x:.2f}' for x in per_round[1])})")
+    print(f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f} (graindem's process ran both thread counts); "
           f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}; graindem's process before any "
           f"particle: {g1['rss_before_particles_mb']:.0f} MB")
 
 
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
-        scene, *nums = sys.argv[2:]
-        run_graindem_child(scene, *map(int, nums))
+        scene, *nums, folder = sys.argv[2:]
+        run_graindem_child(scene, *map(int, nums), folder)
         return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, nargs="*", default=[10000], help="sphere counts of the sphere scene")
     ap.add_argument("--settle", type=int, default=20000, help="steps before timing (same for both codes)")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per window")
-    ap.add_argument("--repeat", type=int, default=3, help="timed windows after settling; each code's best is kept")
+    ap.add_argument("--repeat", type=int, default=3, help="rounds of timed windows after settling; each code's best is kept")
     ap.add_argument("--grains", type=int, nargs="*", default=[], help="grain counts of the multi-sphere scene")
     ap.add_argument("--grain-settle", type=int, default=100000,
                     help="steps before timing the grains (500 grains are at rest after 100 000; 2 000 are still falling after 30 000)")
