@@ -41,6 +41,61 @@ pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
     }
 }
 
+/// A part's spheres as [`refresh`] moves them with their bodies.
+struct PartSpheres<'a> {
+    /// The part's first sphere; its spheres' positions and views.
+    s0: usize,
+    pos: &'a mut [Vec3],
+    views: &'a mut [SphereView],
+    /// Every sphere's offset in its body, radius and position at the list build.
+    offset: &'a [Vec3],
+    radius: &'a [f64],
+    ref_pos: &'a [Vec3],
+    /// Every body's first sphere, sphere count, mass, principal moments and material.
+    first: &'a [u32],
+    count: &'a [u32],
+    mass: &'a [f64],
+    inertia: &'a [Vec3],
+    material: &'a [u32],
+    /// Whether views are refreshed in full, whether the sphere count changed, and (skin/2)².
+    all: bool,
+    count_changed: bool,
+    lim2: f64,
+    /// Whether a sphere moved more than skin/2 since the list build (or the count changed).
+    stale: bool,
+}
+
+impl PartSpheres<'_> {
+    /// Body i's spheres moved with it (position `xk`, orientation `qk`, velocity `vk`, spin
+    /// `wk`): the copies the body was moved in, not its arrays just written (read back, a value
+    /// stalled on its own stores: the quaternion's load cost 17 % of the refresh on a bed of
+    /// spheres). Inlined: a call for each body cost 11 instructions a sphere-step on a bed of
+    /// spheres.
+    #[inline(always)]
+    fn move_with(&mut self, i: usize, xk: Vec3, qk: Quat, vk: Vec3, wk: Vec3) {
+        for sk in self.first[i] as usize..(self.first[i] + self.count[i]) as usize {
+            let (p, view) = (&mut self.pos[sk - self.s0], &mut self.views[sk - self.s0]);
+            *p = world_position(xk, qk, self.offset[sk]);
+            if self.all {
+                *view = SphereView {
+                    pos: *p,
+                    radius: self.radius[sk],
+                    centre: xk,
+                    inv_mass: 1.0 / self.mass[i],
+                    vel: vk,
+                    inv_inertia: 1.0 / crate::forces::min3(self.inertia[i]),
+                    omega: wk,
+                    material: self.material[i],
+                    single: self.count[i] == 1,
+                };
+            } else {
+                (view.pos, view.centre, view.vel, view.omega) = (*p, xk, vk, wk);
+            }
+            self.stale |= !self.count_changed && norm2(sub(*p, self.ref_pos[sk])) > self.lim2;
+        }
+    }
+}
+
 /// The first WIDTH values of a slice, as an array.
 #[inline(always)]
 fn copy<T: Copy>(v: &[T]) -> [T; WIDTH] {
@@ -92,46 +147,21 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
     let done = team.map((moving, spheres).into_parts(), move |p, ((x, v, q, l, w), (sphere_pos, sphere_views))| {
         let started = timed.then(Instant::now);
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
-        let mut stale = count_changed;
-        // Body i's spheres moved with it (position `xk`, orientation `qk`, velocity `vk`, spin
-        // `wk`): the copies the body was moved in, not its arrays just written (read back, a
-        // value stalled on its own stores: the quaternion's load cost 17 % of the refresh on
-        // a bed of spheres).
-        let mut move_spheres = |i: usize, xk: Vec3, qk: Quat, vk: Vec3, wk: Vec3| {
-            for sk in first[i] as usize..(first[i] + count[i]) as usize {
-                let (p, view) = (&mut sphere_pos[sk - s0], &mut sphere_views[sk - s0]);
-                *p = world_position(xk, qk, offset[sk]);
-                if all {
-                    *view = SphereView {
-                        pos: *p,
-                        radius: radius[sk],
-                        centre: xk,
-                        inv_mass: 1.0 / mass[i],
-                        vel: vk,
-                        inv_inertia: 1.0 / crate::forces::min3(inertia[i]),
-                        omega: wk,
-                        material: material[i],
-                        single: count[i] == 1,
-                    };
-                } else {
-                    (view.pos, view.centre, view.vel, view.omega) = (*p, xk, vk, wk);
-                }
-                stale |= !count_changed && norm2(sub(*p, ref_pos[sk])) > lim2;
-            }
-        };
+        let mut spheres = PartSpheres { s0, pos: sphere_pos, views: sphere_views, offset, radius, ref_pos, first, count, mass, inertia, material, all, count_changed, lim2, stale: count_changed };
         let mut k = 0;
         while k < x.len() {
             let i = b0 + k;
             // Clumps in runs of WIDTH are turned side by side (a clump's free rotation is a chain
             // of some sixty dependent operations): the same operations, so the same bits.
-            if let Some(d) = drift.filter(|_| k + WIDTH <= x.len() && (i..i + WIDTH).all(|b| !is_isotropic(inertia[b], count[b]))) {
+            let clumps = || count[i] > 1 && k + WIDTH <= x.len() && (i..i + WIDTH).all(|b| !is_isotropic(inertia[b], count[b]));
+            if let Some(d) = drift.filter(|_| clumps()) {
                 let run = k..k + WIDTH;
                 let (mut xs, mut vs, mut qs, mut ls, mut ws) = (copy(&x[run.clone()]), copy(&v[run.clone()]), copy(&q[run.clone()]), copy(&l[run.clone()]), copy(&w[run.clone()]));
                 let (ib, fb, tb, mb) = (copy(&inertia[i..i + WIDTH]), copy(&force[i..i + WIDTH]), copy(&torque[i..i + WIDTH]), copy(&mass[i..i + WIDTH]));
                 if kick_drift_clumps(&mut xs, &mut vs, &mut qs, &mut ls, &mut ws, &ib, &fb, &tb, &mb, d.half_kick, d.dt) {
                     for g in 0..WIDTH {
                         (x[k + g], v[k + g], q[k + g], l[k + g], w[k + g]) = (xs[g], vs[g], qs[g], ls[g], ws[g]);
-                        move_spheres(i + g, xs[g], qs[g], vs[g], ws[g]);
+                        spheres.move_with(i + g, xs[g], qs[g], vs[g], ws[g]);
                     }
                     k += WIDTH;
                     continue;
@@ -142,10 +172,10 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
                 kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
                 (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
             }
-            move_spheres(i, xk, qk, vk, wk);
+            spheres.move_with(i, xk, qk, vk, wk);
             k += 1;
         }
-        (stale, started.map_or(Duration::ZERO, |t| t.elapsed()))
+        (spheres.stale, started.map_or(Duration::ZERO, |t| t.elapsed()))
     });
     balance.add(done.iter().map(|d| d.1));
     done.iter().any(|d| d.0)
