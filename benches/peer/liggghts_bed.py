@@ -362,7 +362,9 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
                     wait_for(d / f"done_{k}", [lig, gd_child])
                 else:
                     g_turn += 1
-                    (d / f"go_g{g_turn}").write_text(str(who))
+                    # Written under another name and renamed: the child must not read it half written.
+                    (d / "go_next").write_text(str(who))
+                    (d / "go_next").rename(d / f"go_g{g_turn}")
                     wait_for(d / f"done_g{g_turn}", [lig, gd_child])
         lig_out, g_out = lig.finish(), gd_child.finish()
         if g_out.returncode != 0:
