@@ -89,7 +89,8 @@ impl Context<'_> {
 /// torque and strain energy (which start with the body's weight), in list order; no per-pair
 /// records are stored except for the few pairs that cross between parts.
 ///
-/// Threads share the loop as parts: runs of whole bodies with about equal shares of the list.
+/// Threads share the loop as parts: runs of whole bodies with about equal shares of the work,
+/// as the parts last measured it ([`PartBalance`]).
 /// An entry whose partner lies in a later part (a crossing entry) is computed first, the
 /// threads taking equal shares of them, and the touching ones stored. Each part then starts its
 /// bodies' sums with the crossing entries of earlier parts that name them (in list order they

@@ -69,8 +69,8 @@ impl PartSpheres<'_> {
     /// Body i's spheres moved with it (position `xk`, orientation `qk`, velocity `vk`, spin
     /// `wk`): the copies the body was moved in, not its arrays just written (read back, a value
     /// stalled on its own stores: the quaternion's load cost 17 % of the refresh on a bed of
-    /// spheres). Inlined: a call for each body cost 11 instructions a sphere-step on a bed of
-    /// spheres.
+    /// spheres). Inlined: left as a call for each body, it cost some 90 instructions a
+    /// sphere-step more on a bed of spheres.
     #[inline(always)]
     fn move_with(&mut self, i: usize, xk: Vec3, qk: Quat, vk: Vec3, wk: Vec3) {
         for sk in self.first[i] as usize..(self.first[i] + self.count[i]) as usize {

@@ -2,11 +2,11 @@
 //! contacts with their histories, and the loads they put on the walls. Each sphere writes only
 //! its own contacts, so the pair loop's parts compute those of their own spheres
 //! ([`crate::forces::contact_forces`]).
+use std::array::from_fn;
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thin_vec::ThinVec;
-
-use std::array::from_fn;
 
 use crate::contact::hertz_mindlin::normal_tangential;
 use crate::contact::rolling::constant_torque;
