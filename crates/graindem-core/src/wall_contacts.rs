@@ -120,26 +120,39 @@ struct WallJob {
 }
 
 /// The wall contacts of a part's spheres, from sphere `s0` on, replacing their last step's in
-/// `contacts` (one per sphere). Found sphere by sphere; the contacts whose law fits the lanes
-/// (see [`MaterialPair::fits_lanes`]) are then computed [`WIDTH`] at a time, through the same
-/// code as one at a time, so a contact gets the same bits either way (tested). Returns true if
-/// an overlap is too deep.
+/// `contacts` (one per sphere). Found sphere by sphere, [`JOBS`] or so at a time; the contacts
+/// whose law fits the lanes (see [`crate::contact::MaterialPair::fits_lanes`]) are then
+/// computed [`WIDTH`] at a time, through the same code as one at a time, so a contact gets the
+/// same bits either way (tested). Returns true if an overlap is too deep.
 pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut [SphereWallContacts], scratch: &mut WallScratch) -> bool {
     let WallScratch { triangles, hits, jobs, queued, loads } = scratch;
     jobs.clear();
     queued.clear();
     loads.clear();
     let mut too_deep = false;
-    for (k, contacts) in contacts.iter_mut().enumerate() {
+    for k in 0..contacts.len() {
         let before = jobs.len();
-        too_deep |= find_wall_contacts(ctx, ws, s0 + k, k as u32, contacts, triangles, hits, jobs, queued);
+        too_deep |= find_wall_contacts(ctx, ws, s0 + k, k as u32, &contacts[k], triangles, hits, jobs, queued);
         if jobs.len() == before {
-            contacts.clear();
+            contacts[k].clear();
+        } else if jobs.len() >= JOBS {
+            finish_jobs(ctx, ws, contacts, jobs, queued, loads);
         }
     }
+    finish_jobs(ctx, ws, contacts, jobs, queued, loads);
+    too_deep
+}
+
+/// Wall contacts found before their law is computed and they are written back: a few
+/// thousand bytes' worth, so that the jobs stay in the cache and a bed with many wall contacts
+/// holds no buffer of them all (50 000 spheres have ~5 000).
+const JOBS: usize = 256;
+
+/// The jobs' law computed (the queued ones in lanes), then the contacts written in place of
+/// the last step's, sphere by sphere (each sphere's jobs follow one another), with their loads
+/// on the walls; the jobs and the queue emptied.
+fn finish_jobs(ctx: &Context, ws: &WallStep, contacts: &mut [SphereWallContacts], jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>, loads: &mut Vec<WallLoad>) {
     compute_queued(ctx, jobs, queued);
-    // The contacts in place of the last step's, sphere by sphere (each sphere's jobs follow
-    // one another), and their loads on the walls.
     let mut last = None;
     for job in jobs.iter() {
         let sphere = &mut contacts[job.sphere as usize];
@@ -160,7 +173,8 @@ pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut
         let pivot = ws.walls[job.wall as usize].motion.pivot_world();
         loads.push(WallLoad { wall: job.wall, force: on_wall, torque: cross(sub(job.point, pivot), on_wall) });
     }
-    too_deep
+    jobs.clear();
+    queued.clear();
 }
 
 /// The wall contacts of sphere `s` (index `k` in its part; `last`: its contacts of the last
