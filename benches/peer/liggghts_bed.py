@@ -282,13 +282,15 @@ def run_graindem_child(scene: str, n: int, settle: int, steps: int, repeat: int,
         t0 = time.perf_counter()
         sim.run(steps=steps)
         secs.setdefault(threads, []).append(time.perf_counter() - t0)
+        if k == 1:
+            one_thread_peak = peak_rss_mb(os.getpid())   # before any window on two threads
         if k == repeat:
             # The bed as old as LIGGGHTS' at its end (settle + repeat windows): compared with it.
             pairs, _ = sim.contact_statistics()
             bed = {"contacts_per_sphere": 2 * pairs / spheres, "bed_height": bed_height(scene, sim),
                    "bottom_load_over_weight": floor.force[2] / -(sim.masses().sum() * 9.81)}
         (folder / f"done_g{k}").touch()
-    print(json.dumps({"seconds": secs, "spheres": spheres, **bed, "rss_before_particles_mb": before}))
+    print(json.dumps({"seconds": secs, "spheres": spheres, **bed, "rss_before_particles_mb": before, "rss_one_thread_mb": one_thread_peak}))
 
 
 def bed_height(scene: str, sim) -> float:
@@ -370,8 +372,9 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
         if g_out.returncode != 0:
             raise RuntimeError(f"graindem run failed: {g_out.stderr[-2000:]}")
         g = json.loads(g_out.stdout.strip().splitlines()[-1])
-        g1 = {**g, "seconds": g["seconds"]["1"], "rss_mb": gd_child.peak}
-        g2 = {**g, "seconds": g["seconds"]["2"], "rss_mb": None}
+        # Round 1 gives graindem's first window to one thread: its peak then is the one-thread run's.
+        g1 = {**g, "seconds": g["seconds"]["1"], "rss_mb": g["rss_one_thread_mb"]}
+        g2 = {**g, "seconds": g["seconds"]["2"], "rss_mb": gd_child.peak}
         return liggghts_result(d, lig_out, lig.peak), g1, g2
 
 
@@ -396,7 +399,8 @@ def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) ->
     print(f"graindem/LIGGGHTS (1 core): {t_lig1 / t_g1:.2f}x best windows, {median[0]:.2f}x median of the rounds "
           f"({', '.join(f'{x:.2f}' for x in per_round[0])}); graindem 2 threads / 1 thread: {t_g1 / t_g2:.2f}x best, "
           f"{median[1]:.2f}x median ({', '.join(f'{x:.2f}' for x in per_round[1])})")
-    print(f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f} (graindem's process ran both thread counts); "
+    print(f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f} (graindem's on one thread, before its first window on "
+          f"two; the process's whole peak, after both, is the two-thread row's); "
           f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}; graindem's process before any "
           f"particle: {g1['rss_before_particles_mb']:.0f} MB")
 
