@@ -39,9 +39,14 @@ impl PartBalance {
     /// last ones while current, else new ones at [`PartBalance::targets`], or at equal shares
     /// of the work (`units(s)`: the work before sphere s, rising to `units(n)`), whose parts
     /// are then timed. First spheres of the parts, then `n`; a part left empty is dropped.
+    /// Bodies added, removed or broken since the last cuts were made ask for a list build,
+    /// but the refresh before it already moves them: the last cuts are kept only while they
+    /// still cut these `n` spheres between bodies.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn cuts(&mut self, build: u64, threads: usize, parts: usize, n: usize, units: impl Fn(usize) -> usize, body: &[u32], first: &[u32]) -> &[usize] {
-        if !self.is_current(build, threads) {
+        let inner = || &self.cuts[1..self.cuts.len() - 1];
+        let fit = self.cuts.last() == Some(&n) && inner().iter().all(|&s| first[body[s] as usize] as usize == s);
+        if !(fit && self.is_current(build, threads)) {
             let total = units(n);
             let targets = self.targets(parts, n, &units).unwrap_or_else(|| (1..parts).map(|p| total * p / parts).collect());
             let mut cuts = vec![0];
@@ -171,6 +176,21 @@ mod tests {
         }
         // The second part took three times as long: half way from 10 to 13.3, at 12.
         assert_eq!(b.cuts(0, 2, 2, 20, |s| s, &body, &first), &[0, 12, 20]);
+    }
+
+    #[test]
+    fn cuts_follow_bodies_changed_before_the_list_is_built() {
+        // Ten single spheres in two parts.
+        let (body, first): (Vec<u32>, Vec<u32>) = ((0..10).collect(), (0..10).collect());
+        let mut b = PartBalance::default();
+        assert_eq!(b.cuts(0, 2, 2, 10, |s| s, &body, &first), &[0, 5, 10]);
+        // Two spheres more (a body broke), the same list build: the cuts cover all twelve.
+        let (body, first): (Vec<u32>, Vec<u32>) = ((0..12).collect(), (0..12).collect());
+        assert_eq!(b.cuts(0, 2, 2, 12, |s| s, &body, &first), &[0, 6, 12]);
+        // Spheres 5 and 6 now one body, the cut at 6 inside it: moved to the body's start.
+        let body: Vec<u32> = (0..12).map(|s| if s > 5 { s - 1 } else { s }).collect();
+        let first: Vec<u32> = (0..12).filter(|&s| s != 6).collect();
+        assert_eq!(b.cuts(0, 2, 2, 12, |s| s, &body, &first), &[0, 5, 12]);
     }
 
     #[test]
