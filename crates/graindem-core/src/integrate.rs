@@ -4,7 +4,7 @@
 //! keeps |L| exact and the kinetic energy bounded over long runs. Spheres rotate exactly.
 use rayon::prelude::*;
 
-use crate::lanes::{lane_of, quat_lanes, vec_lanes, Lanes, WIDTH};
+use crate::lanes::{lane_of, vec_lanes, Lanes, WIDTH};
 use crate::math::*;
 use crate::state::{Bodies, ParticleState};
 
@@ -53,7 +53,7 @@ pub(crate) fn is_isotropic(i: Vec3, n: u32) -> bool {
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn kick_drift_clumps(x: &mut [Vec3; WIDTH], v: &mut [Vec3; WIDTH], q: &mut [Quat; WIDTH], l: &mut [Vec3; WIDTH], w: &mut [Vec3; WIDTH], i: &[Vec3; WIDTH], f: &[Vec3; WIDTH], t: &[Vec3; WIDTH], m: &[f64; WIDTH], h: f64, dt: f64) -> bool {
-    let (mut xl, mut vl, mut ql, mut ll, mut wl) = (vec_lanes(|k| x[k]), vec_lanes(|k| v[k]), quat_lanes(|k| q[k]), vec_lanes(|k| l[k]), vec_lanes(|k| w[k]));
+    let (mut xl, mut vl, mut ql, mut ll, mut wl) = (vec_lanes(|k| x[k]), vec_lanes(|k| v[k]), vec_lanes(|k| q[k]), vec_lanes(|k| l[k]), vec_lanes(|k| w[k]));
     let too_far = std::cell::Cell::new(false);
     let series = |angle: Lanes| {
         too_far.set(too_far.get() | angle.0.iter().any(|a| a.abs() >= SERIES_ANGLE || a.is_nan()));
@@ -65,8 +65,7 @@ pub(crate) fn kick_drift_clumps(x: &mut [Vec3; WIDTH], v: &mut [Vec3; WIDTH], q:
         return false;
     }
     for k in 0..WIDTH {
-        (x[k], v[k], l[k], w[k]) = (lane_of(xl, k), lane_of(vl, k), lane_of(ll, k), lane_of(wl, k));
-        q[k] = [ql[0].0[k], ql[1].0[k], ql[2].0[k], ql[3].0[k]];
+        (x[k], v[k], q[k], l[k], w[k]) = (lane_of(xl, k), lane_of(vl, k), lane_of(ql, k), lane_of(ll, k), lane_of(wl, k));
     }
     true
 }

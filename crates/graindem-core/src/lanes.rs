@@ -176,24 +176,17 @@ pub(crate) fn lanes(f: impl Fn(usize) -> f64) -> Lanes {
     Lanes(std::array::from_fn(f))
 }
 
-/// A vector of lanes from one vector per lane.
+/// A vector (or quaternion) of lanes from one per lane.
 #[inline(always)]
-pub(crate) fn vec_lanes(f: impl Fn(usize) -> [f64; 3]) -> [Lanes; 3] {
-    let v: [[f64; 3]; WIDTH] = std::array::from_fn(f);
+pub(crate) fn vec_lanes<const N: usize>(f: impl Fn(usize) -> [f64; N]) -> [Lanes; N] {
+    let v: [[f64; N]; WIDTH] = std::array::from_fn(f);
     std::array::from_fn(|c| lanes(|l| v[l][c]))
 }
 
-/// A quaternion of lanes from one quaternion per lane.
+/// Lane l of a vector (or quaternion) of lanes.
 #[inline(always)]
-pub(crate) fn quat_lanes(f: impl Fn(usize) -> [f64; 4]) -> [Lanes; 4] {
-    let q: [[f64; 4]; WIDTH] = std::array::from_fn(f);
-    std::array::from_fn(|c| lanes(|l| q[l][c]))
-}
-
-/// Lane l of a vector of lanes.
-#[inline(always)]
-pub(crate) fn lane_of(v: [Lanes; 3], l: usize) -> [f64; 3] {
-    [v[0].0[l], v[1].0[l], v[2].0[l]]
+pub(crate) fn lane_of<const N: usize>(v: [Lanes; N], l: usize) -> [f64; N] {
+    std::array::from_fn(|c| v[c].0[l])
 }
 
 /// Lane-wise select of a vector.

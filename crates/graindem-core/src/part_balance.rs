@@ -30,7 +30,7 @@ pub(crate) struct PartBalance {
 impl PartBalance {
     /// Whether the cuts made for list build `build` on `threads` threads are still the ones
     /// to use: they are, until [`PASSES`] passes have been timed with more than one part.
-    pub(crate) fn is_current(&self, build: u64, threads: usize) -> bool {
+    fn is_current(&self, build: u64, threads: usize) -> bool {
         self.made_for == Some((build, threads)) && (self.passes < PASSES || self.busy.len() < 2)
     }
 
@@ -93,7 +93,7 @@ impl PartBalance {
     /// The work (in units; `units(s)` is the work before sphere s, rising) at which to cut
     /// `parts` parts of `n` spheres: equal shares of the measured times, moved [`DAMPING`] of
     /// the way from the last cuts. None without times for as many parts of as many spheres.
-    pub(crate) fn targets(&self, parts: usize, n: usize, units: &impl Fn(usize) -> usize) -> Option<Vec<usize>> {
+    fn targets(&self, parts: usize, n: usize, units: &impl Fn(usize) -> usize) -> Option<Vec<usize>> {
         let busy: Vec<f64> = self.busy.iter().map(Duration::as_secs_f64).collect();
         let total: f64 = busy.iter().sum();
         if parts < 2 || busy.len() != parts || self.cuts.last() != Some(&n) || total <= 0.0 {
