@@ -95,25 +95,6 @@ def peak_rss_mb(pid: int) -> float:
     return int(re.search(r"VmHWM:\s+(\d+)", status).group(1)) / 1024.0
 
 
-def run_child(cmd: list[str], cwd=None) -> tuple[subprocess.CompletedProcess, float]:
-    """Run a command; its output and its own peak resident memory (MB), polled until it exits
-    (wait4's ru_maxrss would report the forking parent's size when that is larger: Linux carries
-    it across fork and exec)."""
-    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        proc = subprocess.Popen(cmd, cwd=cwd, stdout=out, stderr=err, text=True)
-        peak = 0.0
-        while proc.poll() is None:
-            try:
-                peak = max(peak, peak_rss_mb(proc.pid))
-            except (OSError, AttributeError):   # exited between poll() and the read
-                pass
-            time.sleep(0.05)
-        out.seek(0)
-        err.seek(0)
-        done = subprocess.CompletedProcess(cmd, proc.returncode, out.read(), err.read())
-    return done, peak
-
-
 def ensure_liggghts() -> str:
     exe = shutil.which("liggghts")
     if exe is None:
@@ -230,8 +211,9 @@ def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: i
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         liggghts_deck(d, scene, n, settle, steps, repeat, turns=False)
-        out, rss = run_child(liggghts_command(exe, ranks), cwd=d)
-        return liggghts_result(d, out, rss if ranks == 1 else None)
+        child = Child(liggghts_command(exe, ranks), cwd=d)
+        out = child.finish()
+        return liggghts_result(d, out, child.peak if ranks == 1 else None)
 
 
 def graindem_scene(scene: str, n: int, threads: int):
@@ -310,7 +292,9 @@ def bed_height(scene: str, sim) -> float:
 
 
 class Child:
-    """A child process writing to temporary files, its peak resident memory polled."""
+    """A child process writing to temporary files, its own peak resident memory polled until
+    it exits (wait4's ru_maxrss would report the forking parent's size when that is larger:
+    Linux carries it across fork and exec)."""
 
     def __init__(self, cmd: list[str], cwd=None):
         self.out, self.err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
@@ -333,7 +317,10 @@ class Child:
             time.sleep(0.05)
         self.out.seek(0)
         self.err.seek(0)
-        return subprocess.CompletedProcess(self.proc.args, self.proc.returncode, self.out.read(), self.err.read())
+        done = subprocess.CompletedProcess(self.proc.args, self.proc.returncode, self.out.read(), self.err.read())
+        self.out.close()
+        self.err.close()
+        return done
 
 
 def wait_for(path: Path, children: list[Child]) -> None:
