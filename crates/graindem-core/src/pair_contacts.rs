@@ -316,7 +316,7 @@ impl Touching {
         assert!(len <= RUN && owner.len() == len && partner.len() == len, "a run of at most RUN entries");
         // Whether a pair touches is a coin toss in a bed: every entry is written and only the
         // touching ones counted, instead of a branch the CPU mispredicts half the time. The
-        // pairs apart are listed the same way; few of them have a history left to reset.
+        // pairs apart are listed the same way.
         let (mut n, mut m) = (0, 0);
         for (e, (&i, &j)) in owner.iter().zip(partner).enumerate() {
             let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
@@ -330,9 +330,18 @@ impl Touching {
             m += usize::from(apart & !crossing);
         }
         self.count = n;
-        for &e in &self.parted[..m] {
-            if history.has_history(e as usize) {
-                history.set(e as usize, &ContactHistory::default());
+        if history.rolling.is_empty() {
+            // Stored whether or not there was one: cheaper than testing three components
+            // for the many pairs that have none (their cache lines are written anyway, by
+            // the touching pairs beside them).
+            for &e in &self.parted[..m] {
+                history.pair[e as usize] = PairHistory::default();
+            }
+        } else {
+            for &e in &self.parted[..m] {
+                if history.has_history(e as usize) {
+                    history.set(e as usize, &ContactHistory::default());
+                }
             }
         }
         self.queued.clear();
@@ -488,7 +497,7 @@ mod tests {
     }
 
     #[test]
-    fn pairs_apart_lose_their_history_rolling_torque_included() {
+    fn pairs_apart_lose_their_history_with_and_without_rolling_torques() {
         let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
         let spring = Interaction::new(0.405, 0.322, 0.039, RollingModel::Epsd, 0.3).unwrap();
         let table = vec![Some(MaterialPair::new(&wheat, &wheat, &spring))];
@@ -500,11 +509,22 @@ mod tests {
         }
         let mut pair = vec![PairHistory { tangential: [1e-6, 0.0, -2e-7] }, PairHistory::default(), PairHistory::default()];
         let mut rolling = vec![[0.0, 1e-7, 0.0], [3e-8, 0.0, 1e-8], ZERO];
-        let ctx = Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: false, gravity: ZERO, kick: None };
+        fn context<'a>(views: &'a [SphereView], table: &'a [Option<MaterialPair>]) -> Context<'a> {
+            Context { views, table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: false, gravity: ZERO, kick: None }
+        }
         let mut t = Touching::default();
-        assert!(!t.compute(&ctx, Histories { pair: &mut pair, rolling: &mut rolling }, &[0, 2, 4], &[1, 3, 5], u32::MAX));
+        assert!(!t.compute(&context(&views, &table), Histories { pair: &mut pair, rolling: &mut rolling }, &[0, 2, 4], &[1, 3, 5], u32::MAX));
         assert_eq!(t.pairs().count(), 0);
         assert_eq!(pair, vec![PairHistory::default(); 3]);
         assert_eq!(rolling, vec![ZERO; 3]);
+        // A list that keeps no rolling torques (no law has the spring): the same reset, and
+        // a pair still touching keeps its history.
+        let mut pair = vec![PairHistory { tangential: [1e-6, 0.0, -2e-7] }, PairHistory { tangential: [0.0, -3e-7, 0.0] }, PairHistory::default()];
+        views[3].pos = add(views[2].pos, [0.99 * (views[2].radius + views[3].radius), 0.0, 0.0]);
+        assert!(!t.compute(&context(&views, &table), Histories { pair: &mut pair, rolling: &mut [] }, &[0, 2, 4], &[1, 3, 5], u32::MAX));
+        assert_eq!(t.pairs().map(|(e, _, _)| e).collect::<Vec<_>>(), vec![1]);
+        assert_eq!(pair[0], PairHistory::default());
+        assert_ne!(pair[1], PairHistory::default());
+        assert_eq!(pair[2], PairHistory::default());
     }
 }
