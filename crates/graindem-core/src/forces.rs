@@ -11,6 +11,7 @@ use crossbeam_utils::CachePadded;
 use crate::contact::{MaterialPair, PairHistory};
 use crate::pair_contacts::{entry_contact, Histories, PairOut, PairState, Touching, RUN};
 use crate::integrate;
+use crate::lanes::on_avx2;
 use crate::math::*;
 use crate::neighbor::NeighborList;
 use crate::parallel::{split_mut, IntoParts, LoopPieces, Team};
@@ -170,7 +171,7 @@ pub(crate) fn contact_forces(
     let (v, l, w) = (split_mut(vel, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
     let timed = parts > 1; // one part has nothing to balance
     let done = team
-        .map((pairs, walls, (f, t, r, u), (v, l, w)).into_parts(), move |p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega))| {
+        .map((pairs, walls, (f, t, r, u), (v, l, w)).into_parts(), move |p, ((mut h, t), (wc, scratch), (force, torque, rolling, energy), (vel, ang_mom, omega))| on_avx2(#[inline(always)] || {
             let started = timed.then(Instant::now);
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             let mut sums = PartSums { force, torque, rolling, energy, track_energy: ctx.any_breakable, b0, views: ctx.views, body };
@@ -222,7 +223,7 @@ pub(crate) fn contact_forces(
                 }
             }
             (too_deep, non_finite, started.map_or(Duration::ZERO, |t| t.elapsed()))
-        });
+        }));
     sc.balance.add(done.iter().map(|d| d.2));
     let (deep, non_finite) = done.iter().fold((false, false), |a, b| (a.0 || b.0, a.1 || b.1));
     (too_deep || deep, non_finite)
@@ -268,7 +269,7 @@ impl PartSums<'_> {
     /// so they cannot reverse its spin (`omega`, smallest principal moment of `inertia`) within
     /// the step dt (each alone may, and with several contacts the overshoots compound into a
     /// growing oscillation).
-    #[inline]
+    #[inline(always)]
     fn finish(&mut self, k: usize, walls: &[SphereWallContacts], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3) {
         let (force, torque, rolling, energy) = (&mut self.force[k], &mut self.torque[k], &mut self.rolling[k], &mut self.energy[k]);
         for c in walls.iter().flatten() {

@@ -29,7 +29,7 @@ fn kick_momenta<T: Real>(v: &mut [T; 3], l: &mut [T; 3], f: [T; 3], t: [T; 3], m
 /// orientation advanced. Done in the pass that moves the spheres with their bodies
 /// ([`crate::sphere_view::refresh`]), so a step reads and writes the bodies once there.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 pub(crate) fn kick_drift_body(x: &mut Vec3, v: &mut Vec3, q: &mut Quat, l: &mut Vec3, w: &mut Vec3, i: Vec3, n: u32, f: Vec3, t: Vec3, m: f64, h: f64, dt: f64) {
     if is_isotropic(i, n) {
         kick_body(v, l, w, f, t, m, i, *q, h);

@@ -189,6 +189,37 @@ pub(crate) fn lane_of<const N: usize>(v: [Lanes; N], l: usize) -> [f64; N] {
     std::array::from_fn(|c| v[c].0[l])
 }
 
+/// `f()` compiled for AVX2 where the CPU has it (it is inlined into a function that enables
+/// it), else as built. Lanes then take one register, not two. The operations are the same
+/// IEEE ones either way (Rust fuses no multiply with an add), so the bits are too. Pass a
+/// closure marked `#[inline(always)]`, or it may stay a call compiled without AVX2. Profiles
+/// show each such pass as `on_avx2::avx2`, under its caller.
+#[inline(always)]
+pub(crate) fn on_avx2<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && !portable() {
+        #[target_feature(enable = "avx2")]
+        fn avx2<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { avx2(f) };
+    }
+    f()
+}
+
+/// Tests set this to run the portable build of the passes, whose bits they compare with AVX2's.
+#[cfg(test)]
+pub(crate) static PORTABLE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+#[inline(always)]
+fn portable() -> bool {
+    #[cfg(test)]
+    return PORTABLE.load(std::sync::atomic::Ordering::Relaxed);
+    #[cfg(not(test))]
+    false
+}
+
 /// Lane-wise select of a vector.
 #[inline(always)]
 pub fn select3<T: Real>(m: T::Mask, a: [T; 3], b: [T; 3]) -> [T; 3] {

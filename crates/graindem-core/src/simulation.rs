@@ -799,8 +799,9 @@ mod tests {
     use crate::part_balance::PASSES;
     use crate::shape::union_mass_properties;
 
-    /// Three-sphere grains and single spheres falling into a box, in parts of a few spheres.
-    fn falling_grains() -> Simulation {
+    /// Three-sphere grains and single spheres (body k a grain where `is_grain(k)`) falling into a
+    /// box, in parts of a few spheres.
+    fn falling_grains(is_grain: impl Fn(u32) -> bool) -> Simulation {
         let mut sim = Simulation::new([0.0, 0.0, -9.81], 3).unwrap();
         let m = sim.add_material(Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap()).unwrap();
         let w = sim.add_material(Material::new("steel", 7800.0, 8e10, 0.3).unwrap()).unwrap();
@@ -812,7 +813,7 @@ mod tests {
         for k in 0..90u32 {
             let (ix, iy, iz) = (k % 4, (k / 4) % 4, k / 16);
             let p = [ix as f64 * 5e-3 + 3e-3, iy as f64 * 5e-3 + 3e-3, iz as f64 * 4e-3 + 3e-3];
-            if k % 2 == 0 {
+            if is_grain(k) {
                 sim.add_clump(&grain, &props, p, quat_normalize([1.0, 0.1 * k as f64, 0.3, -0.2]), m, ZERO, ZERO).unwrap();
             } else {
                 sim.add_sphere(p, 1.4e-3, m, [0.0, 0.0, -0.1], ZERO).unwrap();
@@ -831,7 +832,7 @@ mod tests {
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
-                let mut sim = falling_grains();
+                let mut sim = falling_grains(|k| k % 2 == 0);
                 let skew = |balance: &mut PartBalance, build| {
                     let cuts = balance.current().to_vec();
                     if cuts.len() == 3 {
@@ -858,5 +859,22 @@ mod tests {
         let (lo, hi) = (cuts.iter().min().unwrap(), cuts.iter().max().unwrap());
         // Half way to a cut at 5/9 of the first part: about 0.78 of it.
         assert!(cuts.len() == 30 && lo * 8 < hi * 7, "the cuts moved: {cuts:?}");
+    }
+
+    #[test]
+    fn passes_built_for_avx2_give_the_bits_of_the_portable_build() {
+        // Runs of four grains (turned side by side) between single spheres, on two threads.
+        let run = |portable: bool| {
+            crate::lanes::PORTABLE.store(portable, std::sync::atomic::Ordering::SeqCst);
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+            let mut sim = falling_grains(|k| k % 5 != 4);
+            pool.install(|| sim.run(600, |_, _| true)).unwrap();
+            crate::lanes::PORTABLE.store(false, std::sync::atomic::Ordering::SeqCst);
+            let b = &sim.particles.bodies;
+            (b.pos.clone(), b.vel.clone(), b.ang_mom.clone(), b.orient.clone(), sim.walls[0].force)
+        };
+        let (portable, built) = (run(true), run(false));
+        assert!(built.4 != ZERO, "the box is reached");
+        assert_eq!(portable, built);
     }
 }

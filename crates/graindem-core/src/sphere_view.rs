@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use crate::integrate::{is_isotropic, kick_drift_body, kick_drift_clumps};
-use crate::lanes::WIDTH;
+use crate::lanes::{on_avx2, WIDTH};
 use crate::math::*;
 use crate::parallel::{split_mut, IntoParts, Team};
 use crate::part_balance::PartBalance;
@@ -144,7 +144,7 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
     // not inlined where it is also handed to the team: +46 instructions a sphere-step, measured).
     let (inertia, count, force, torque, mass, first, material) = (&inertia[..], &count[..], &force[..], &torque[..], &mass[..], &first[..], &material[..]);
     let (offset, radius) = (&s.offset[..], &s.radius[..]);
-    let done = team.map((moving, spheres).into_parts(), move |p, ((x, v, q, l, w), (sphere_pos, sphere_views))| {
+    let done = team.map((moving, spheres).into_parts(), move |p, ((x, v, q, l, w), (sphere_pos, sphere_views))| on_avx2(#[inline(always)] || {
         let started = timed.then(Instant::now);
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
         let mut spheres = PartSpheres { s0, pos: sphere_pos, views: sphere_views, offset, radius, ref_pos, first, count, mass, inertia, material, all, count_changed, lim2, stale: count_changed };
@@ -176,7 +176,7 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
             k += 1;
         }
         (spheres.stale, started.map_or(Duration::ZERO, |t| t.elapsed()))
-    });
+    }));
     balance.add(done.iter().map(|d| d.1));
     done.iter().any(|d| d.0)
 }

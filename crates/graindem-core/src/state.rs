@@ -72,7 +72,7 @@ impl Bodies {
         Self::omega_from_body_momentum(orient, inertia, rotate_inv(orient, l))
     }
     /// The same from L already in the body frame.
-    #[inline]
+    #[inline(always)]
     pub fn omega_from_body_momentum<T: Real>(orient: [T; 4], inertia: [T; 3], lb: [T; 3]) -> [T; 3] {
         rotate(orient, [lb[0] / inertia[0], lb[1] / inertia[1], lb[2] / inertia[2]])
     }
