@@ -197,7 +197,7 @@ pub(crate) fn lane_of<const N: usize>(v: [Lanes; N], l: usize) -> [f64; N] {
 #[inline(always)]
 pub(crate) fn on_avx2<R>(f: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && !portable() {
+    if use_avx2() {
         #[target_feature(enable = "avx2")]
         fn avx2<R>(f: impl FnOnce() -> R) -> R {
             f()
@@ -212,12 +212,16 @@ pub(crate) fn on_avx2<R>(f: impl FnOnce() -> R) -> R {
 #[cfg(test)]
 pub(crate) static PORTABLE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
+/// Whether the passes are to run their AVX2 build: the CPU has it (and no test asks for the
+/// portable one).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn portable() -> bool {
+pub(crate) fn use_avx2() -> bool {
     #[cfg(test)]
-    return PORTABLE.load(std::sync::atomic::Ordering::Relaxed);
-    #[cfg(not(test))]
-    false
+    if PORTABLE.load(std::sync::atomic::Ordering::Relaxed) {
+        return false;
+    }
+    std::arch::is_x86_feature_detected!("avx2")
 }
 
 /// Lane-wise select of a vector.

@@ -365,9 +365,11 @@ impl Touching {
     }
 
     /// The queued pairs, on AVX2 where the CPU has it (the same operations, so the same bits).
+    /// Its own function rather than [`crate::lanes::on_avx2`]: inlined into the filter, that
+    /// cost 8 instructions a sphere-step (10 000 spheres).
     fn compute_queued(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if crate::lanes::use_avx2() {
             // SAFETY: the CPU has AVX2, checked just above.
             return unsafe { self.compute_queued_avx2(ctx, history, owner, partner) };
         }
