@@ -15,7 +15,7 @@ use crate::state::{Bodies, ParticleState};
 #[inline(always)]
 pub(crate) fn kick_body(v: &mut Vec3, l: &mut Vec3, w: &mut Vec3, f: Vec3, t: Vec3, m: f64, i: Vec3, q: Quat, h: f64) {
     kick_momenta(v, l, f, t, m, h);
-    *w = if i[0] == i[1] && i[1] == i[2] { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(q, i, *l) };
+    *w = if equal_moments(i) { scale(*l, 1.0 / i[0]) } else { Bodies::omega_from_momentum(q, i, *l) };
 }
 
 /// v += F/m·h, L += τ·h: the half kick without ω.
@@ -44,7 +44,13 @@ pub(crate) fn kick_drift_body(x: &mut Vec3, v: &mut Vec3, q: &mut Quat, l: &mut 
 /// spin is then its angular momentum over one moment.
 #[inline(always)]
 pub(crate) fn is_isotropic(i: Vec3, n: u32) -> bool {
-    n == 1 || (i[0] == i[1] && i[1] == i[2])
+    n == 1 || equal_moments(i)
+}
+
+/// Whether the three principal moments `i` are equal: ω is then L over any of them.
+#[inline(always)]
+fn equal_moments(i: Vec3) -> bool {
+    i[0] == i[1] && i[1] == i[2]
 }
 
 /// [`kick_drift_body`] of [`WIDTH`] bodies at a time, none of them isotropic, each argument
