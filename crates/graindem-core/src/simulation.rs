@@ -56,7 +56,11 @@ pub struct Simulation {
     /// Static walls within reach of each sphere until the next list rebuild (derived from the
     /// list's reference positions, so not stored in checkpoints).
     #[serde(skip)]
-    wall_near: Vec<wall_contacts::WallMask>,
+    wall_near: wall_contacts::NearWalls,
+    /// Tests set this to have every wall pass visit every sphere ([`wall_contacts::NearWalls::swept`]).
+    #[cfg(test)]
+    #[serde(skip)]
+    every_wall_sphere: bool,
     rebuild_requested: bool,
     /// Whether `bodies.force`/`torque` hold the forces of the current state (else computed
     /// before the first kick; computing twice would advance the tangential springs twice).
@@ -103,7 +107,9 @@ impl Simulation {
             walls: Vec::new(),
             nlist: NeighborList::default(),
             wall_contacts: Vec::new(),
-            wall_near: Vec::new(),
+            wall_near: Default::default(),
+            #[cfg(test)]
+            every_wall_sphere: false,
             rebuild_requested: true,
             forces_valid: false,
             metadata: Default::default(),
@@ -548,9 +554,14 @@ impl Simulation {
             kick,
         };
         let (b, s) = (&mut self.particles.bodies, &self.particles.spheres);
+        #[cfg(test)]
+        if self.every_wall_sphere {
+            self.wall_near.swept = false;
+        }
         let ws = WallStep::new(&self.walls, self.time, &self.wall_near);
         let (too_deep, non_finite) =
             forces::contact_forces(team, &ctx, b, &mut self.absorbed, &s.body, &mut self.nlist, &mut self.contact_scratch, &ws, &mut self.wall_contacts);
+        self.wall_near.swept = ws.sweeps();
         if too_deep {
             return Err(self.overlap_error());
         }
@@ -784,7 +795,7 @@ impl Simulation {
         self.wall_near = if self.nlist.ref_pos.len() == radius.len() {
             wall_contacts::near_walls(&self.nlist.ref_pos, radius, &self.walls, self.skin)
         } else {
-            vec![u64::MAX; radius.len()]
+            wall_contacts::NearWalls::of(vec![u64::MAX; radius.len()])
         };
     }
 }
@@ -794,7 +805,7 @@ mod tests {
     use std::time::Duration;
 
     use super::*;
-    use crate::geometry::BoxInside;
+    use crate::geometry::{BoxInside, Plane, Velocity};
     use crate::material::RollingModel;
     use crate::part_balance::PASSES;
     use crate::shape::union_mass_properties;
@@ -859,6 +870,41 @@ mod tests {
         let (lo, hi) = (cuts.iter().min().unwrap(), cuts.iter().max().unwrap());
         // Half way to a cut at 5/9 of the first part: about 0.78 of it.
         assert!(cuts.len() == 30 && lo * 8 < hi * 7, "the cuts moved: {cuts:?}");
+    }
+
+    #[test]
+    fn wall_passes_over_the_spheres_in_reach_give_the_bits_of_passes_over_all() {
+        // A lid above the grains, out of every sphere's reach at the first list build, comes
+        // down onto the top ones (a moving wall: every sphere is tested), stops, and is then
+        // removed; on two threads, each wall pass once over every sphere and once over the
+        // spheres in reach where it may.
+        let run = |every: bool| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+            let mut sim = falling_grains(|k| k % 3 != 0);
+            sim.every_wall_sphere = every;
+            let s = &sim.particles.spheres;
+            let top = (0..s.pos.len()).map(|k| s.pos[k][2] + s.radius[k]).fold(0.0, f64::max);
+            let lid = sim.add_wall(WallShape::Plane(Plane { point: [0.0, 0.0, top + 2.5e-4], normal: [0.0, 0.0, -1.0] }), 1).unwrap();
+            let mut loads = Vec::new();
+            pool.install(|| {
+                sim.run(1, |_, _| true).unwrap();
+                assert!(sim.wall_near.mask.iter().all(|m| m & (1 << lid) == 0), "the lid starts out of reach");
+                sim.wall_mut(lid).unwrap().motion.velocity = Velocity::Constant([0.0, 0.0, -0.2]);
+                sim.run(1000, |s, _| { loads.push(s.walls[lid as usize].force); true }).unwrap();
+                sim.wall_mut(lid).unwrap().motion.velocity = Velocity::Constant(ZERO);
+                sim.run(500, |s, _| { loads.push(s.walls[lid as usize].force); true }).unwrap();
+                let near = &sim.wall_near;
+                assert!(every || (near.swept && near.spheres.len() < near.mask.len() / 2), "the static walls' passes skip the spheres out of reach");
+                sim.remove_wall(lid).unwrap();
+                sim.run(300, |s, _| { loads.push(s.walls[0].force); true }).unwrap();
+            });
+            let b = &sim.particles.bodies;
+            (b.pos.clone(), b.vel.clone(), b.ang_mom.clone(), loads)
+        };
+        let (every, near) = (run(true), run(false));
+        let touched = |steps: std::ops::Range<usize>| near.3[steps].iter().filter(|f| f[2] > 0.0).count();
+        assert!(touched(0..1000) > 10 && touched(1000..1500) > 10, "grains hit the lid, moving and stopped");
+        assert_eq!(every, near);
     }
 
     #[test]

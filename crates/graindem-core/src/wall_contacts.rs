@@ -45,6 +45,20 @@ pub type SphereWallContacts = ThinVec<WallContact>;
 /// Which walls a sphere needs to test: bit w for wall w < 64 (walls beyond are always tested).
 pub type WallMask = u64;
 
+/// Which static walls each sphere can reach until the next list rebuild ([`near_walls`]).
+#[derive(Clone, Default)]
+pub(crate) struct NearWalls {
+    /// Per sphere.
+    pub mask: Vec<WallMask>,
+    /// The spheres whose mask is not zero, ascending: most spheres of a bed reach no wall, and
+    /// a pass that skips them at once still spent ~18 instructions on each (10 000 spheres).
+    pub spheres: Vec<u32>,
+    /// No sphere outside `spheres` holds a wall contact, so a pass may leave them out: true
+    /// after a pass over every sphere that tested only the walls in reach. A pass that tests
+    /// every sphere against a moving wall, or new masks, make it false.
+    pub swept: bool,
+}
+
 /// The walls of one step, and which of them each sphere needs to test.
 pub(crate) struct WallStep<'a> {
     pub walls: &'a [Wall],
@@ -53,6 +67,8 @@ pub(crate) struct WallStep<'a> {
     /// Most spheres of a bed are out of every static wall's reach: they are skipped at once
     /// unless a wall moves (or there are more walls than the mask holds).
     pub test_all: bool,
+    /// The spheres to visit, when not all of them (see [`NearWalls::swept`]).
+    visit: Option<&'a [u32]>,
     /// Per wall, read once a step rather than at every sphere and contact.
     now: Vec<WallNow>,
 }
@@ -67,11 +83,18 @@ struct WallNow {
 }
 
 impl<'a> WallStep<'a> {
-    pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a [WallMask]) -> Self {
+    pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a NearWalls) -> Self {
         let now: Vec<WallNow> =
             walls.iter().map(|w| WallNow { moving: w.motion.is_moving(), displaced: w.is_displaced(), velocity: w.motion.velocity_at(time) }).collect();
         let test_all = walls.len() > 64 || walls.iter().zip(&now).any(|(w, n)| w.enabled && n.moving);
-        WallStep { walls, near, test_all, now }
+        let visit = (near.swept && !test_all).then_some(&near.spheres[..]);
+        WallStep { walls, near: &near.mask, test_all, visit, now }
+    }
+
+    /// Whether this pass leaves every sphere outside [`NearWalls::spheres`] without wall
+    /// contacts, so that the next one may skip them.
+    pub(crate) fn sweeps(&self) -> bool {
+        !self.test_all
     }
 }
 
@@ -124,13 +147,20 @@ struct WallJob {
 /// whose law fits the lanes (see [`crate::contact::MaterialPair::fits_lanes`]) are then
 /// computed [`WIDTH`] at a time, through the same code as one at a time, so a contact gets the
 /// same bits either way (tested). Returns true if an overlap is too deep.
+///
+/// Where no sphere out of reach of the walls holds a contact ([`NearWalls::swept`]), only the
+/// spheres in reach are visited: the others would find none.
 pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut [SphereWallContacts], scratch: &mut WallScratch) -> bool {
+    // One loop for both ways, so that the sphere's search stays inlined in it.
+    let near = ws.visit.map(|near| &near[near.partition_point(|&s| (s as usize) < s0)..near.partition_point(|&s| (s as usize) < s0 + contacts.len())]);
+    let visits = near.map_or(contacts.len(), <[u32]>::len);
     let WallScratch { triangles, hits, jobs, queued, loads } = scratch;
     jobs.clear();
     queued.clear();
     loads.clear();
     let mut too_deep = false;
-    for k in 0..contacts.len() {
+    for n in 0..visits {
+        let k = near.map_or(n, |near| near[n] as usize - s0);
         let before = jobs.len();
         too_deep |= find_wall_contacts(ctx, ws, s0 + k, k as u32, &contacts[k], triangles, hits, jobs, queued);
         if jobs.len() == before {
@@ -297,8 +327,8 @@ pub(crate) fn wall_loads<'a>(walls: &mut [Wall], scratch: impl IntoIterator<Item
 /// Walls each sphere can reach before the next list rebuild: static walls within r + skin/2 of
 /// the positions the list was built at (a removed wall is out of reach: enabling or changing a
 /// wall requests a rebuild, which recomputes the masks).
-pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) -> Vec<WallMask> {
-    (0..pos.len())
+pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) -> NearWalls {
+    let mask: Vec<WallMask> = (0..pos.len())
         .into_par_iter()
         .map_init(
             || (Vec::<u32>::new(), Vec::<WallHit>::new()),
@@ -315,7 +345,16 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
                 mask
             },
         )
-        .collect()
+        .collect();
+    NearWalls::of(mask)
+}
+
+impl NearWalls {
+    /// The masks `mask`, not yet swept.
+    pub(crate) fn of(mask: Vec<WallMask>) -> Self {
+        let spheres = (0..mask.len() as u32).filter(|&s| mask[s as usize] != 0).collect();
+        NearWalls { mask, spheres, swept: false }
+    }
 }
 
 #[cfg(test)]
@@ -366,7 +405,7 @@ mod tests {
         ];
         walls[1].motion.omega = [0.0, 0.0, 3.0]; // a turning plate
         let views = spheres_at_walls();
-        let near = vec![WallMask::MAX; views.len()];
+        let near = NearWalls::of(vec![WallMask::MAX; views.len()]);
         let run = |mp: MaterialPair| {
             let table = vec![None, Some(mp), Some(mp), None];
             let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: mp.breakable, gravity: ZERO, kick: None };
@@ -387,5 +426,31 @@ mod tests {
         let contacts = &lanes[1].0;
         assert!(contacts.len() > 2 * WIDTH + 1, "several vectors and a short one ({} contacts)", contacts.len());
         assert!(contacts.iter().any(|c| c.2.tangential != ZERO) && contacts.iter().any(|c| c.5 != ZERO), "histories and rolling torques are covered");
+    }
+
+    #[test]
+    fn a_pass_after_new_masks_visits_every_sphere() {
+        // Sphere 0 holds a contact (from a moving wall, say) but is out of every wall's reach by
+        // its mask: until a pass has gone over every sphere, a pass must not skip it.
+        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
+        let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
+        let table = vec![Some(MaterialPair::new(&wheat, &wheat, &it)); 4];
+        let views = spheres_at_walls();
+        let walls = vec![Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1)];
+        let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, any_breakable: false, gravity: ZERO, kick: None };
+        let mut mask = vec![WallMask::MAX; views.len()];
+        mask[0] = 0;
+        let mut near = NearWalls::of(mask);
+        let stale = WallContact { wall: 0, feature: 7, history: ContactHistory::default(), force: ZERO, torque_body: ZERO, rolling: ZERO, point: ZERO, energy: 0.0 };
+        let mut contacts = vec![SphereWallContacts::new(); views.len()];
+        let mut scratch = WallScratch::default();
+        for swept in [true, false] {
+            contacts[0] = SphereWallContacts::from([stale]);
+            near.swept = swept;
+            let ws = WallStep::new(&walls, 0.0, &near);
+            assert!(!part_walls(&ctx, &ws, 0, &mut contacts, &mut scratch));
+            assert_eq!(contacts[0].is_empty(), !swept, "swept = {swept}");
+            assert!(contacts[1..].iter().all(|c| !c.is_empty()), "the spheres in reach keep their contacts");
+        }
     }
 }
