@@ -11,6 +11,12 @@ use super::WallHit;
 use crate::error::SimError;
 use crate::math::*;
 
+/// Meshes of at most this many triangles (a plate, a baffle) are tested whole: finding a
+/// sphere's cells and sorting out their triangles cost more than the tests (~130 instructions a
+/// sphere, against ~40 a triangle). Hits are sorted before they are taken, so the order of the
+/// candidates cannot change them.
+const WHOLE: usize = 4;
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TriMesh {
     pub vertices: Vec<Vec3>,
@@ -104,7 +110,12 @@ impl TriMesh {
 
     /// Contacts of a sphere (rest-frame centre c, radius r); `scratch` holds candidate triangles.
     pub fn hits(&self, c: Vec3, r: f64, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
-        self.grid.candidates(c, r, scratch);
+        if self.triangles.len() <= WHOLE {
+            scratch.clear();
+            scratch.extend(0..self.triangles.len() as u32);
+        } else {
+            self.grid.candidates(c, r, scratch);
+        }
         let mut raw: Vec<(Feature, WallHit)> = Vec::new();
         for &ti in scratch.iter() {
             let t = self.triangles[ti as usize];
@@ -350,4 +361,43 @@ fn parse_stl(bytes: &[u8]) -> Result<Vec<Facet>, String> {
         return Err("no facets found".into());
     }
     Ok(facets)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bent plate of two triangles (so that some spheres touch both), tested whole, gives the
+    /// hits the cell grid gives for the same two triangles in a mesh too large to be tested
+    /// whole: the same faces, edges and vertices, in the same order.
+    #[test]
+    fn a_mesh_tested_whole_gives_the_hits_of_its_grid() {
+        let v = vec![[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.01, 0.01, 0.002], [0.0, 0.01, -0.001]];
+        let plate = vec![[0, 1, 2], [0, 2, 3]];
+        let whole = TriMesh::new(v.clone(), plate.clone()).unwrap();
+        // The same plate and, far from it, more triangles than are tested whole.
+        let (mut v_far, mut t_far) = (v, plate);
+        for k in 0..WHOLE as u32 {
+            let x = 0.05 + 0.01 * k as f64;
+            v_far.extend([[x, 0.05, 0.0], [x + 0.005, 0.05, 0.0], [x, 0.055, 0.0]]);
+            t_far.push([4 + 3 * k, 5 + 3 * k, 6 + 3 * k]);
+        }
+        let gridded = TriMesh::new(v_far, t_far).unwrap();
+        assert!(whole.triangles.len() <= WHOLE && gridded.triangles.len() > WHOLE);
+        let (mut scratch, mut hit_count, mut double) = (Vec::new(), 0, 0);
+        for i in 0..=24 {
+            for j in 0..=24 {
+                for z in [-1.5e-3, -4e-4, 5e-4, 1.2e-3] {
+                    let c = [-1.5e-3 + 5.4e-4 * i as f64, -1.5e-3 + 5.4e-4 * j as f64, z];
+                    let (mut a, mut b) = (Vec::new(), Vec::new());
+                    whole.hits(c, 1e-3, &mut scratch, &mut a);
+                    gridded.hits(c, 1e-3, &mut scratch, &mut b);
+                    assert_eq!(a, b, "sphere at {c:?}");
+                    hit_count += usize::from(!a.is_empty());
+                    double += usize::from(a.len() > 1);
+                }
+            }
+        }
+        assert!(hit_count > 500 && double > 0, "faces, edges and vertices are reached ({hit_count} spheres, {double} with two hits)");
+    }
 }
