@@ -17,6 +17,7 @@ use crate::lanes::{lane_of, lanes, vec_lanes, WIDTH};
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential};
+use crate::sphere_view::SphereView;
 
 /// A contact of one sphere with a wall, with its history.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
@@ -69,13 +70,17 @@ pub(crate) struct WallStep<'a> {
     pub test_all: bool,
     /// The spheres to visit, when not all of them (see [`NearWalls::swept`]).
     visit: Option<&'a [u32]>,
+    /// The enabled walls that move, of the first 64: tested by every sphere.
+    moving: WallMask,
+    /// The walls there are, of the first 64 (a mask may have every bit set: a restored
+    /// checkpoint's before its first list build).
+    present: WallMask,
     /// Per wall, read once a step rather than at every sphere and contact.
     now: Vec<WallNow>,
 }
 
 /// What a step reads of a wall's motion.
 struct WallNow {
-    moving: bool,
     /// Displaced from its rest placement ([`Wall::is_displaced`]).
     displaced: bool,
     /// Translational velocity at the step's time.
@@ -84,11 +89,12 @@ struct WallNow {
 
 impl<'a> WallStep<'a> {
     pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a NearWalls) -> Self {
-        let now: Vec<WallNow> =
-            walls.iter().map(|w| WallNow { moving: w.motion.is_moving(), displaced: w.is_displaced(), velocity: w.motion.velocity_at(time) }).collect();
-        let test_all = walls.len() > 64 || walls.iter().zip(&now).any(|(w, n)| w.enabled && n.moving);
+        let now: Vec<WallNow> = walls.iter().map(|w| WallNow { displaced: w.is_displaced(), velocity: w.motion.velocity_at(time) }).collect();
+        let moving = walls.iter().take(64).enumerate().filter(|(_, w)| w.enabled && w.motion.is_moving()).fold(0, |m, (wi, _)| m | 1 << wi);
+        let test_all = walls.len() > 64 || moving != 0;
         let visit = (near.swept && !test_all).then_some(&near.spheres[..]);
-        WallStep { walls, near: &near.mask, test_all, visit, now }
+        let present = if walls.len() >= 64 { WallMask::MAX } else { (1 << walls.len()) - 1 };
+        WallStep { walls, near: &near.mask, test_all, visit, moving, present, now }
     }
 
     /// Whether this pass leaves every sphere outside [`NearWalls::spheres`] without wall
@@ -219,61 +225,82 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &Sph
     }
     let v = &ctx.views[s];
     let mut too_deep = false;
+    // The walls in reach and the moving ones, in order: by the mask's bits (walls past its
+    // 64: all of them).
+    let tested = (near | ws.moving) & ws.present;
+    if ws.walls.len() <= 64 {
+        let mut todo = tested;
+        while todo != 0 {
+            let wi = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, triangles, hits, jobs, queued);
+        }
+    } else {
+        for wi in (0..ws.walls.len()).filter(|&wi| wi >= 64 || tested & (1 << wi) != 0) {
+            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, triangles, hits, jobs, queued);
+        }
+    }
+    too_deep
+}
+
+/// [`find_wall_contacts`] with wall `wi`, for sphere view `v`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, last: &SphereWallContacts, triangles: &mut Vec<u32>, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
+    let w = &ws.walls[wi];
+    if !w.enabled {
+        return false;
+    }
     let (c, r) = (v.pos, v.radius);
-    for (wi, w) in ws.walls.iter().enumerate() {
-        let masked_out = wi < 64 && near & (1u64 << wi) == 0 && !ws.now[wi].moving;
-        if !w.enabled || masked_out {
-            continue;
-        }
-        hits.clear();
-        w.hits_placed(c, r, ws.now[wi].displaced, triangles, hits);
-        for hit in hits.iter() {
-            too_deep |= hit.overlap > ctx.max_overlap * r;
-            let history = last.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
-            let mp = ctx.pair(v.material, w.material);
-            // Contact point halfway into the overlap, as for sphere pairs: the lever arm of the
-            // tangential force is R − δ/2.
-            let point = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
-            let rho = sub(point, v.centre);
-            let m_star = 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal);
-            let m_star_t = 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho);
-            let vp = add(v.vel, cross(v.omega, rho));
-            let vw = w.motion.point_velocity(ws.now[wi].velocity, point);
-            let kin = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
-            let mut job = WallJob {
-                sphere: k,
-                wall: wi as u32,
-                feature: hit.feature,
-                k: kin,
-                hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
+    let mut too_deep = false;
+    hits.clear();
+    w.hits_placed(c, r, ws.now[wi].displaced, triangles, hits);
+    for hit in hits.iter() {
+        too_deep |= hit.overlap > ctx.max_overlap * r;
+        let history = last.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
+        let mp = ctx.pair(v.material, w.material);
+        // Contact point halfway into the overlap, as for sphere pairs: the lever arm of the
+        // tangential force is R − δ/2.
+        let point = sub(hit.point, scale(hit.normal, 0.5 * hit.overlap));
+        let rho = sub(point, v.centre);
+        let m_star = 1.0 / inv_mass_at(v.inv_mass, v.inv_inertia, rho, hit.normal);
+        let m_star_t = 1.0 / inv_mass_tangential(v.inv_mass, v.inv_inertia, rho);
+        let vp = add(v.vel, cross(v.omega, rho));
+        let vw = w.motion.point_velocity(ws.now[wi].velocity, point);
+        let kin = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
+        let mut job = WallJob {
+            sphere: k,
+            wall: wi as u32,
+            feature: hit.feature,
+            k: kin,
+            hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
+            rolling_friction: mp.rolling_friction,
+            point,
+            rho,
+            radius: r,
+            history,
+            force: ContactForce::default(),
+            energy: 0.0,
+        };
+        if mp.fits_lanes() {
+            job.force.constant_torque = mp.rolling_model == RollingModel::Cdt;
+            queued.push(jobs.len() as u32);
+        } else {
+            let p = PairParams {
+                hm: job.hm,
                 rolling_friction: mp.rolling_friction,
-                point,
-                rho,
-                radius: r,
-                history,
-                force: ContactForce::default(),
-                energy: 0.0,
+                rolling_model: mp.rolling_model,
+                rolling_damping: mp.rolling_damping,
+                rolling_inertia_contact: inertia_about_contact(v),
             };
-            if mp.fits_lanes() {
-                job.force.constant_torque = mp.rolling_model == RollingModel::Cdt;
-                queued.push(jobs.len() as u32);
-            } else {
-                let p = PairParams {
-                    hm: job.hm,
-                    rolling_friction: mp.rolling_friction,
-                    rolling_model: mp.rolling_model,
-                    rolling_damping: mp.rolling_damping,
-                    rolling_inertia_contact: inertia_about_contact(v),
-                };
-                job.force = contact_force(&kin, &p, &mut job.history, ctx.dt);
-                if mp.breakable {
-                    let (un, ut) = strain_energy(&p, hit.overlap, &job.history);
-                    job.energy = mp.share * (un + mp.shear_fraction.0 * ut);
-                }
+            job.force = contact_force(&kin, &p, &mut job.history, ctx.dt);
+            if mp.breakable {
+                let (un, ut) = strain_energy(&p, hit.overlap, &job.history);
+                job.energy = mp.share * (un + mp.shear_fraction.0 * ut);
             }
-            job.history.overlap = hit.overlap;
-            jobs.push(job);
         }
+        job.history.overlap = hit.overlap;
+        jobs.push(job);
     }
     too_deep
 }
@@ -364,7 +391,6 @@ mod tests {
     use crate::geometry::{BoxInside, Plane, WallShape};
     use crate::material::{Interaction, Material};
     use crate::parallel::LoopPieces;
-    use crate::sphere_view::SphereView;
 
     /// Spheres in the corner of a box standing on a plane, touching one to three of its faces
     /// and the plane: single ones and clump members, slow and fast, spinning or not.
@@ -452,5 +478,32 @@ mod tests {
             assert_eq!(contacts[0].is_empty(), !swept, "swept = {swept}");
             assert!(contacts[1..].iter().all(|c| !c.is_empty()), "the spheres in reach keep their contacts");
         }
+    }
+
+    #[test]
+    fn walls_past_the_masks_64_are_tested_by_every_sphere() {
+        // The box and the turning plate as walls 0 and 1, then as walls 68 and 69 behind 68
+        // planes out of every sphere's reach: the same contacts, on the same features.
+        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
+        let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
+        let table = vec![Some(MaterialPair::new(&wheat, &wheat, &it)); 4];
+        let views = spheres_at_walls();
+        let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, any_breakable: false, gravity: ZERO, kick: None };
+        let mut plate = Wall::new(WallShape::Plane(Plane { point: [0.0, 0.0, 1e-6], normal: [0.0, 0.0, 1.0] }), 1);
+        plate.motion.omega = [0.0, 0.0, 3.0];
+        let reached = vec![Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1), plate];
+        let far = Wall::new(WallShape::Plane(Plane { point: [0.0, 0.0, 1.0], normal: [0.0, 0.0, 1.0] }), 1);
+        let behind: Vec<Wall> = std::iter::repeat_n(far, 68).chain(reached.iter().cloned()).collect();
+        let run = |walls: &[Wall]| {
+            let near = NearWalls::of(near_walls(&views.iter().map(|v| v.pos).collect::<Vec<_>>(), &views.iter().map(|v| v.radius).collect::<Vec<_>>(), walls, 1e-4).mask);
+            let (mut contacts, mut scratch) = (vec![SphereWallContacts::new(); views.len()], WallScratch::default());
+            for _ in 0..2 {
+                assert!(!part_walls(&ctx, &WallStep::new(walls, 0.0, &near), 0, &mut contacts, &mut scratch));
+            }
+            contacts.iter().flatten().map(|c| (c.wall, c.feature, c.history, c.force, c.torque_body, c.point)).collect::<Vec<_>>()
+        };
+        let (first, last) = (run(&reached), run(&behind));
+        assert!(first.len() > 2 * views.len() && first.iter().any(|c| c.0 == 0) && first.iter().any(|c| c.0 == 1), "both walls reached");
+        assert_eq!(first, last.iter().map(|c| (c.0 - 68, c.1, c.2, c.3, c.4, c.5)).collect::<Vec<_>>());
     }
 }
