@@ -11,7 +11,7 @@ use crate::contact::MaterialPair;
 use crate::forces::{self, ContactScratch};
 use crate::wall_contacts::{self, SphereWallContacts, WallStep};
 use crate::error::{check_finite_vec, check_range, SimError};
-use crate::geometry::{Wall, WallShape};
+use crate::geometry::{MeshScratch, Wall, WallShape};
 use crate::integrate;
 use crate::io::vtk::VtkOutput;
 use crate::material::{Interaction, Material};
@@ -652,7 +652,7 @@ impl Simulation {
                 let spheres_ok = near.iter().all(|&j| norm(sub(p, s.pos[j])) >= r + s.radius[j] - tol)
                     && taken.iter().all(|(q, rq)| norm(sub(p, *q)) >= r + rq - tol);
                 let mut hits = Vec::new();
-                let mut scratch = Vec::new();
+                let mut scratch = MeshScratch::default();
                 let walls_ok = walls.iter().filter(|w| w.enabled).all(|w| {
                     hits.clear();
                     w.hits(p, r, &mut scratch, &mut hits);

@@ -12,7 +12,7 @@ use crate::contact::hertz_mindlin::normal_tangential;
 use crate::contact::rolling::constant_torque;
 use crate::contact::{contact_force, strain_energy, ContactForce, ContactHistory, ContactKinematics, HertzMindlin, PairParams};
 use crate::forces::Context;
-use crate::geometry::{Wall, WallHit};
+use crate::geometry::{MeshScratch, Wall, WallHit};
 use crate::lanes::{lane_of, lanes, vec_lanes, WIDTH};
 use crate::material::RollingModel;
 use crate::math::*;
@@ -107,7 +107,7 @@ impl<'a> WallStep<'a> {
 /// Buffers one thread reuses from step to step.
 #[derive(Clone, Default)]
 pub(crate) struct WallScratch {
-    triangles: Vec<u32>,
+    mesh: MeshScratch,
     hits: Vec<WallHit>,
     /// The part's wall contacts of this step, in sphere order, before and after their law.
     jobs: Vec<WallJob>,
@@ -160,7 +160,7 @@ pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut
     // One loop for both ways, so that the sphere's search stays inlined in it.
     let near = ws.visit.map(|near| &near[near.partition_point(|&s| (s as usize) < s0)..near.partition_point(|&s| (s as usize) < s0 + contacts.len())]);
     let visits = near.map_or(contacts.len(), <[u32]>::len);
-    let WallScratch { triangles, hits, jobs, queued, loads } = scratch;
+    let WallScratch { mesh, hits, jobs, queued, loads } = scratch;
     jobs.clear();
     queued.clear();
     loads.clear();
@@ -168,7 +168,7 @@ pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut
     for n in 0..visits {
         let k = near.map_or(n, |near| near[n] as usize - s0);
         let before = jobs.len();
-        too_deep |= find_wall_contacts(ctx, ws, s0 + k, k as u32, &contacts[k], triangles, hits, jobs, queued);
+        too_deep |= find_wall_contacts(ctx, ws, s0 + k, k as u32, &contacts[k], mesh, hits, jobs, queued);
         if jobs.len() == before {
             contacts[k].clear();
         } else if jobs.len() >= JOBS {
@@ -218,7 +218,7 @@ fn finish_jobs(ctx: &Context, ws: &WallStep, contacts: &mut [SphereWallContacts]
 /// computed here. Returns true if an overlap is too deep.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &SphereWallContacts, triangles: &mut Vec<u32>, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
+fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
     let near = ws.near[s];
     if near == 0 && !ws.test_all {
         return false;
@@ -233,11 +233,11 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &Sph
         while todo != 0 {
             let wi = todo.trailing_zeros() as usize;
             todo &= todo - 1;
-            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, triangles, hits, jobs, queued);
+            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, mesh, hits, jobs, queued);
         }
     } else {
         for wi in (0..ws.walls.len()).filter(|&wi| wi >= 64 || tested & (1 << wi) != 0) {
-            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, triangles, hits, jobs, queued);
+            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, mesh, hits, jobs, queued);
         }
     }
     too_deep
@@ -246,7 +246,7 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &Sph
 /// [`find_wall_contacts`] with wall `wi`, for sphere view `v`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, last: &SphereWallContacts, triangles: &mut Vec<u32>, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
+fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
     let w = &ws.walls[wi];
     if !w.enabled {
         return false;
@@ -254,7 +254,7 @@ fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, la
     let (c, r) = (v.pos, v.radius);
     let mut too_deep = false;
     hits.clear();
-    w.hits_placed(c, r, ws.now[wi].displaced, triangles, hits);
+    w.hits_placed(c, r, ws.now[wi].displaced, mesh, hits);
     for hit in hits.iter() {
         too_deep |= hit.overlap > ctx.max_overlap * r;
         let history = last.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
@@ -358,7 +358,7 @@ pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64
     let mask: Vec<WallMask> = (0..pos.len())
         .into_par_iter()
         .map_init(
-            || (Vec::<u32>::new(), Vec::<WallHit>::new()),
+            || (MeshScratch::default(), Vec::<WallHit>::new()),
             |(scratch, hits), s| {
                 let reach = radius[s] + 0.5 * skin;
                 let mut mask = 0u64;

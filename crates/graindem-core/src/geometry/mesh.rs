@@ -11,6 +11,15 @@ use super::WallHit;
 use crate::error::SimError;
 use crate::math::*;
 
+/// What [`TriMesh::hits`] reuses from one sphere to the next: the candidate triangles and the
+/// hits before they are sorted (an allocation and a free a sphere at a wall cost the paper's
+/// flowing repose pile 1.4 % of its step).
+#[derive(Clone, Debug, Default)]
+pub struct MeshScratch {
+    candidates: Vec<u32>,
+    raw: Vec<(Feature, WallHit)>,
+}
+
 /// Meshes of at most this many triangles (a plate, a baffle) are tested whole: finding a
 /// sphere's cells and sorting out their triangles cost more than the tests (~130 instructions a
 /// sphere, against ~40 a triangle). Hits are sorted before they are taken, so the order of the
@@ -108,16 +117,17 @@ impl TriMesh {
         scale(c, 1.0 / self.vertices.len() as f64)
     }
 
-    /// Contacts of a sphere (rest-frame centre c, radius r); `scratch` holds candidate triangles.
-    pub fn hits(&self, c: Vec3, r: f64, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
+    /// Contacts of a sphere (rest-frame centre c, radius r).
+    pub fn hits(&self, c: Vec3, r: f64, scratch: &mut MeshScratch, out: &mut Vec<WallHit>) {
+        let MeshScratch { candidates, raw } = scratch;
         if self.triangles.len() <= WHOLE {
-            scratch.clear();
-            scratch.extend(0..self.triangles.len() as u32);
+            candidates.clear();
+            candidates.extend(0..self.triangles.len() as u32);
         } else {
-            self.grid.candidates(c, r, scratch);
+            self.grid.candidates(c, r, candidates);
         }
-        let mut raw: Vec<(Feature, WallHit)> = Vec::new();
-        for &ti in scratch.iter() {
+        raw.clear();
+        for &ti in candidates.iter() {
             let t = self.triangles[ti as usize];
             let (a, b, cc) = (self.vertices[t[0] as usize], self.vertices[t[1] as usize], self.vertices[t[2] as usize]);
             let (q, feat) = closest_point_on_triangle(c, a, b, cc);
@@ -139,7 +149,7 @@ impl TriMesh {
         });
         let first = out.len();
         let tol = 1e-8 * r;
-        for (_, h) in raw {
+        for &(_, h) in raw.iter() {
             let shadowed = out[first..].iter().any(|k| dot(sub(h.point, k.point), k.normal) <= tol);
             if !shadowed {
                 out.push(h);
@@ -384,7 +394,7 @@ mod tests {
         }
         let gridded = TriMesh::new(v_far, t_far).unwrap();
         assert!(whole.triangles.len() <= WHOLE && gridded.triangles.len() > WHOLE);
-        let (mut scratch, mut hit_count, mut double) = (Vec::new(), 0, 0);
+        let (mut scratch, mut hit_count, mut double) = (MeshScratch::default(), 0, 0);
         for i in 0..=24 {
             for j in 0..=24 {
                 for z in [-1.5e-3, -4e-4, 5e-4, 1.2e-3] {

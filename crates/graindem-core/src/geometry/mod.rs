@@ -10,7 +10,7 @@ pub mod primitives;
 use serde::{Deserialize, Serialize};
 
 pub use kinematics::{Motion, Velocity};
-pub use mesh::TriMesh;
+pub use mesh::{MeshScratch, TriMesh};
 pub use primitives::{BoxInside, Cylinder, Plane};
 
 use crate::math::*;
@@ -57,7 +57,7 @@ impl Wall {
     }
 
     /// Contacts of a sphere with world centre `c` and radius `r`, appended to `out` in world frame.
-    pub fn hits(&self, c: Vec3, r: f64, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
+    pub fn hits(&self, c: Vec3, r: f64, scratch: &mut MeshScratch, out: &mut Vec<WallHit>) {
         self.hits_placed(c, r, self.is_displaced(), scratch, out);
     }
 
@@ -68,7 +68,7 @@ impl Wall {
     }
 
     /// [`Wall::hits`] with [`Wall::is_displaced`] given (the contact pass asks it once a step).
-    pub(crate) fn hits_placed(&self, c: Vec3, r: f64, displaced: bool, scratch: &mut Vec<u32>, out: &mut Vec<WallHit>) {
+    pub(crate) fn hits_placed(&self, c: Vec3, r: f64, displaced: bool, scratch: &mut MeshScratch, out: &mut Vec<WallHit>) {
         let first = out.len();
         let cr = if displaced { self.motion.to_rest(c) } else { c };
         match &self.shape {
