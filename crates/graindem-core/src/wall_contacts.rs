@@ -52,7 +52,8 @@ pub(crate) struct NearWalls {
     /// Per sphere.
     pub mask: Vec<WallMask>,
     /// The spheres whose mask is not zero, ascending: most spheres of a bed reach no wall, and
-    /// a pass that skips them at once still spent ~18 instructions on each (10 000 spheres).
+    /// a pass that skipped them one by one spent ~13 instructions a sphere-step on them (a bed
+    /// of 10 000 spheres in a box).
     pub spheres: Vec<u32>,
     /// No sphere outside `spheres` holds a wall contact, so a pass may leave them out: true
     /// after a pass over every sphere that tested only the walls in reach. A pass that tests
