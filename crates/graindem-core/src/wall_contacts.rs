@@ -455,16 +455,24 @@ mod tests {
         assert!(contacts.iter().any(|c| c.2.tangential != ZERO) && contacts.iter().any(|c| c.5 != ZERO), "histories and rolling torques are covered");
     }
 
+    /// One material pair, wheat on wheat, whose law fits the lanes, for two materials.
+    fn wheat_pairs() -> Vec<Option<MaterialPair>> {
+        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
+        let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
+        vec![Some(MaterialPair::new(&wheat, &wheat, &it)); 4]
+    }
+
+    fn lanes_context<'a>(views: &'a [SphereView], table: &'a [Option<MaterialPair>]) -> Context<'a> {
+        Context { views, table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, any_breakable: false, gravity: ZERO, kick: None }
+    }
+
     #[test]
     fn a_pass_after_new_masks_visits_every_sphere() {
         // Sphere 0 holds a contact (from a moving wall, say) but is out of every wall's reach by
         // its mask: until a pass has gone over every sphere, a pass must not skip it.
-        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
-        let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
-        let table = vec![Some(MaterialPair::new(&wheat, &wheat, &it)); 4];
-        let views = spheres_at_walls();
+        let (table, views) = (wheat_pairs(), spheres_at_walls());
         let walls = vec![Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1)];
-        let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, any_breakable: false, gravity: ZERO, kick: None };
+        let ctx = lanes_context(&views, &table);
         let mut mask = vec![WallMask::MAX; views.len()];
         mask[0] = 0;
         let mut near = NearWalls::of(mask);
@@ -485,11 +493,8 @@ mod tests {
     fn walls_past_the_masks_64_are_tested_by_every_sphere() {
         // The box and the turning plate as walls 0 and 1, then as walls 68 and 69 behind 68
         // planes out of every sphere's reach: the same contacts, on the same features.
-        let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
-        let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
-        let table = vec![Some(MaterialPair::new(&wheat, &wheat, &it)); 4];
-        let views = spheres_at_walls();
-        let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, any_breakable: false, gravity: ZERO, kick: None };
+        let (table, views) = (wheat_pairs(), spheres_at_walls());
+        let ctx = lanes_context(&views, &table);
         let mut plate = Wall::new(WallShape::Plane(Plane { point: [0.0, 0.0, 1e-6], normal: [0.0, 0.0, 1.0] }), 1);
         plate.motion.omega = [0.0, 0.0, 3.0];
         let reached = vec![Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1), plate];
