@@ -307,8 +307,26 @@ fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, la
 }
 
 /// The queued jobs, [`WIDTH`] at a time: Hertz–Mindlin with the constant (or no) rolling
-/// torque, as [`contact_force`] computes it one at a time.
+/// torque, as [`contact_force`] computes it one at a time. On AVX2 where the CPU has it (the
+/// same operations, so the same bits), like the pair lanes: the wall pass around them runs
+/// slower built for AVX2, these lanes faster.
 fn compute_queued(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::lanes::use_avx2() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { compute_queued_avx2(ctx, jobs, queued) };
+    }
+    compute_queued_lanes(ctx, jobs, queued)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn compute_queued_avx2(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
+    compute_queued_lanes(ctx, jobs, queued)
+}
+
+#[inline(always)]
+fn compute_queued_lanes(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
     for chunk in queued.chunks(WIDTH) {
         // A short last chunk repeats its last job in the spare lanes; their results are dropped.
         let j: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize);
