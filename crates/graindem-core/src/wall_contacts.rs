@@ -13,7 +13,7 @@ use crate::contact::rolling::constant_torque;
 use crate::contact::{contact_force, strain_energy, ContactForce, ContactHistory, ContactKinematics, HertzMindlin, PairParams};
 use crate::forces::Context;
 use crate::geometry::{MeshScratch, Wall, WallHit};
-use crate::lanes::{lane_of, lanes, vec_lanes, WIDTH};
+use crate::lanes::{lane_of, lanes, on_avx2, vec_lanes, WIDTH};
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential};
@@ -307,53 +307,39 @@ fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, la
 }
 
 /// The queued jobs, [`WIDTH`] at a time: Hertz–Mindlin with the constant (or no) rolling
-/// torque, as [`contact_force`] computes it one at a time. On AVX2 where the CPU has it (the
-/// same operations, so the same bits), like the pair lanes: the wall pass around them runs
+/// torque, as [`contact_force`] computes it one at a time. On AVX2 where the CPU has it
+/// ([`on_avx2`]: the same operations, so the same bits): the wall pass around them runs
 /// slower built for AVX2, these lanes faster.
 fn compute_queued(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::lanes::use_avx2() {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { compute_queued_avx2(ctx, jobs, queued) };
-    }
-    compute_queued_lanes(ctx, jobs, queued)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn compute_queued_avx2(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
-    compute_queued_lanes(ctx, jobs, queued)
-}
-
-#[inline(always)]
-fn compute_queued_lanes(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
-    for chunk in queued.chunks(WIDTH) {
-        // A short last chunk repeats its last job in the spare lanes; their results are dropped.
-        let j: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize);
-        let job: [&WallJob; WIDTH] = from_fn(|l| &jobs[j[l]]);
-        let k = ContactKinematics {
-            normal: vec_lanes(|l| job[l].k.normal),
-            overlap: lanes(|l| job[l].k.overlap),
-            rel_vel: vec_lanes(|l| job[l].k.rel_vel),
-            rel_omega: vec_lanes(|l| job[l].k.rel_omega),
-        };
-        let hm = HertzMindlin {
-            e_star: lanes(|l| job[l].hm.e_star),
-            g_star: lanes(|l| job[l].hm.g_star),
-            r_star: lanes(|l| job[l].hm.r_star),
-            m_star: lanes(|l| job[l].hm.m_star),
-            m_star_t: lanes(|l| job[l].hm.m_star_t),
-            damping: lanes(|l| job[l].hm.damping),
-            friction: lanes(|l| job[l].hm.friction),
-        };
-        let mut xi = vec_lanes(|l| job[l].history.tangential);
-        let nt = normal_tangential(&k, &hm, &mut xi, ctx.dt);
-        let rolling = constant_torque(&k, lanes(|l| job[l].rolling_friction), nt.normal_force);
-        for (l, &e) in chunk.iter().enumerate() {
-            let job = &mut jobs[e as usize];
-            (job.force.force, job.force.rolling, job.history.tangential) = (lane_of(nt.force, l), lane_of(rolling, l), lane_of(xi, l));
+    on_avx2(#[inline(always)] || {
+        for chunk in queued.chunks(WIDTH) {
+            // A short last chunk repeats its last job in the spare lanes; their results are dropped.
+            let j: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize);
+            let job: [&WallJob; WIDTH] = from_fn(|l| &jobs[j[l]]);
+            let k = ContactKinematics {
+                normal: vec_lanes(|l| job[l].k.normal),
+                overlap: lanes(|l| job[l].k.overlap),
+                rel_vel: vec_lanes(|l| job[l].k.rel_vel),
+                rel_omega: vec_lanes(|l| job[l].k.rel_omega),
+            };
+            let hm = HertzMindlin {
+                e_star: lanes(|l| job[l].hm.e_star),
+                g_star: lanes(|l| job[l].hm.g_star),
+                r_star: lanes(|l| job[l].hm.r_star),
+                m_star: lanes(|l| job[l].hm.m_star),
+                m_star_t: lanes(|l| job[l].hm.m_star_t),
+                damping: lanes(|l| job[l].hm.damping),
+                friction: lanes(|l| job[l].hm.friction),
+            };
+            let mut xi = vec_lanes(|l| job[l].history.tangential);
+            let nt = normal_tangential(&k, &hm, &mut xi, ctx.dt);
+            let rolling = constant_torque(&k, lanes(|l| job[l].rolling_friction), nt.normal_force);
+            for (l, &e) in chunk.iter().enumerate() {
+                let job = &mut jobs[e as usize];
+                (job.force.force, job.force.rolling, job.history.tangential) = (lane_of(nt.force, l), lane_of(rolling, l), lane_of(xi, l));
+            }
         }
-    }
+    })
 }
 
 /// The walls' loads: the reaction of each wall contact, added in sphere order (the parts'
