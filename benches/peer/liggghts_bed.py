@@ -25,10 +25,21 @@ compare their heights.
 Every run is a child process, so each reports its own peak resident memory (graindem's
 includes Python with numpy and graindem before any particle, printed apart; MPI runs report none).
 
+--instructions counts instead of timing: each code settles the scene at full speed and saves it
+(LIGGGHTS' restart file, graindem's checkpoint); each is then restored under valgrind's callgrind
+and run for --count-steps and for three times as many steps, on one core. The difference of the
+two counts, over the sphere-steps between them, is the code's instructions a sphere-step: the
+restore, the setup and the process's start cancel out. Unlike a timing, the count does not move
+with the machine's load, so its ratio is the one to read on a shared machine (the time ratio
+follows it when both codes run their instructions about as fast; the timed windows say whether
+they do).
+
     python benches/peer/liggghts_bed.py --n 10000 --settle 20000 --steps 2000
     python benches/peer/liggghts_bed.py --n --grains 500 --grain-settle 100000   # grains only
+    python benches/peer/liggghts_bed.py --n 10000 --grains 500 --instructions
 
-LIGGGHTS is installed from Debian if absent (`apt-get install liggghts`).
+LIGGGHTS (and for --instructions valgrind) is installed from Debian if absent (`apt-get
+install liggghts valgrind`).
 """
 from __future__ import annotations
 
@@ -42,6 +53,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -95,11 +107,12 @@ def peak_rss_mb(pid: int) -> float:
     return int(re.search(r"VmHWM:\s+(\d+)", status).group(1)) / 1024.0
 
 
-def ensure_liggghts() -> str:
-    exe = shutil.which("liggghts")
+def ensure_tool(name: str) -> str:
+    """The path of a Debian-packaged program (liggghts, valgrind), installed if absent."""
+    exe = shutil.which(name)
     if exe is None:
-        subprocess.run(["apt-get", "install", "-y", "-qq", "liggghts"], check=True)
-        exe = shutil.which("liggghts")
+        subprocess.run(["apt-get", "install", "-y", "-qq", name], check=True)
+        exe = shutil.which(name)
     return exe
 
 
@@ -168,25 +181,52 @@ def write_data(path: Path, pos: np.ndarray, w: float, h: float) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def material_keys(scene: str, n: int) -> dict:
+    """What every LIGGGHTS input of the scene fills in: the materials, the step and the box side."""
+    w = lattice(n)[1] if scene == "spheres" else grain_box(n)[1]
+    return dict(skin=SKIN, young=2 * G * (1 + NU), nu=NU, e=E_REST, mu=MU, mur=MU_R, rho=RHO, w=w,
+                dt=rayleigh_dt() if scene == "spheres" else grain_dt())
+
+
 def liggghts_deck(d: Path, scene: str, n: int, settle: int, steps: int, repeat: int, turns: bool) -> None:
     """Write LIGGGHTS' input for the sphere lattice (n spheres) or n grains into d: settle,
     then `repeat` timed windows of `steps` steps, in turns with graindem if `turns`."""
     timed = LIGGGHTS_TURNS.format(repeat=repeat, steps=steps) if turns else f"run {steps}\n" * repeat
-    keys = dict(skin=SKIN, young=2 * G * (1 + NU), nu=NU, e=E_REST, mu=MU, mur=MU_R, rho=RHO,
-                thermo=steps, settle=settle, timed_runs=timed, n=n)
+    keys = dict(material_keys(scene, n), thermo=steps, settle=settle, timed_runs=timed, n=n)
     if scene == "spheres":
         pos, w = lattice(n)
-        h = pos[:, 2].max() + 4 * R
-        write_data(d / "bed.data", pos, w, h)
+        write_data(d / "bed.data", pos, w, pos[:, 2].max() + 4 * R)
         deck = LIGGGHTS_HEAD + LIGGGHTS_SPHERES + LIGGGHTS_RUN
-        keys.update(w=w, dt=rayleigh_dt(), domain=f"read_data {d / 'bed.data'}")
+        keys.update(domain=f"read_data {d / 'bed.data'}")
     else:
         _, w, fill, h = grain_box(n)
         spheres = " ".join(f"{v:.9e}" for row in grain_clump().spheres for v in row)
         deck = LIGGGHTS_HEAD + LIGGGHTS_GRAINS + LIGGGHTS_RUN
-        keys.update(w=w, fill=fill, dt=grain_dt(), nspheres=GRAIN[3], spheres=spheres,
+        keys.update(fill=fill, nspheres=GRAIN[3], spheres=spheres,
                     domain=f"region box block 0 {w} 0 {w} 0 {h} units box\ncreate_box 1 box")
     (d / "in.bed").write_text(deck.format(**keys))
+
+
+# A settled scene restored from LIGGGHTS' restart file and run ${N} steps, for the counts.
+LIGGGHTS_COUNT = """{motion}
+compute cn all contact/atom
+compute cmean all reduce ave c_cn
+compute zmax all reduce max z
+thermo_style custom step atoms ke c_cmean c_zmax
+thermo ${{N}}
+run ${{N}}
+"""
+
+
+def liggghts_count_decks(d: Path, scene: str, n: int, settle: int) -> None:
+    """LIGGGHTS' inputs for --instructions in d: in.bed settles the scene and writes its
+    restart file; in.count restores it and runs ${N} steps."""
+    liggghts_deck(d, scene, n, settle, 0, 0, turns=False)
+    with open(d / "in.bed", "a") as deck:
+        deck.write("write_restart settled.restart\n")
+    motion = "fix integr all nve/sphere" if scene == "spheres" else "fix ms all multisphere"
+    head = LIGGGHTS_HEAD.format(**material_keys(scene, n), domain="read_restart settled.restart")
+    (d / "in.count").write_text(head + LIGGGHTS_COUNT.format(motion=motion))
 
 
 def liggghts_command(exe: str, ranks: int) -> list[str]:
@@ -194,11 +234,12 @@ def liggghts_command(exe: str, ranks: int) -> list[str]:
     return ["mpirun", "--allow-run-as-root", "-np", str(ranks)] + cmd if ranks > 1 else cmd
 
 
-def liggghts_result(d: Path, out: subprocess.CompletedProcess, rss: float | None) -> dict:
-    """The timed windows and the bed at the end, from the log of a LIGGGHTS run in d."""
-    if out.returncode != 0:
+def liggghts_result(d: Path, out: subprocess.CompletedProcess | None, rss: float | None, log: str = "log.bed") -> dict:
+    """The timed windows and the bed at the end, from the log of a LIGGGHTS run in d (`out`:
+    the run, checked)."""
+    if out is not None and out.returncode != 0:
         raise RuntimeError(f"LIGGGHTS failed: {out.stderr[-2000:]} {out.stdout[-2000:]}")
-    log = (d / "log.bed").read_text()
+    log = (d / log).read_text()
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", log)
     thermo = re.findall(r"^\s*(\d+)\s+(\d+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s+([0-9.eE+-]+)\s*$", log, re.M)
     last = thermo[-1]
@@ -392,6 +433,60 @@ def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) ->
           f"particle: {g1['rss_before_particles_mb']:.0f} MB")
 
 
+# A settled graindem scene restored from its checkpoint and run on one thread, for the counts:
+# prints its contacts per sphere.
+GRAINDEM_COUNT = """import sys
+import graindem as gd
+sim = gd.Simulation.load(sys.argv[1])
+sim.threads = 1
+sim.run(steps=int(sys.argv[2]))
+print(2 * sim.contact_statistics()[0] / int(sys.argv[3]))
+"""
+
+
+def callgrind_count(cmd: list[str], cwd: Path) -> tuple[int, str]:
+    """Instructions a command executes under callgrind (its whole process), and its stdout."""
+    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", *cmd], cwd=cwd,
+                         capture_output=True, text=True)
+    found = re.search(r"Collected : (\d+)", out.stderr)
+    if out.returncode != 0 or found is None:
+        raise RuntimeError(f"{cmd[0]} under callgrind failed: {out.stderr[-2000:]} {out.stdout[-2000:]}")
+    return int(found.group(1)), out.stdout
+
+
+def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> None:
+    """--instructions: both codes settle the scene at full speed (side by side, one core each)
+    and save it; each is restored under callgrind and run `steps` and 3 × `steps` steps (two at a
+    time). Prints each code's instructions a sphere-step between the two and their ratio."""
+    spheres = n if scene == "spheres" else n * GRAIN[3]
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        liggghts_count_decks(d, scene, n, settle)
+        lig = Child(liggghts_command(exe, 1), cwd=d)
+        sim, _ = graindem_scene(scene, n, 1)
+        sim.run(steps=settle)
+        sim.save(d / "settled.ckpt")
+        del sim
+        liggghts_result(d, lig.finish(), None)   # raises if LIGGGHTS failed
+        runs = {("LIGGGHTS 3.8", k): [exe, "-in", "in.count", "-var", "N", str(k), "-log", f"log.count{k}", "-echo", "none"]
+                for k in (steps, 3 * steps)}
+        runs.update({("graindem", k): [sys.executable, "-c", GRAINDEM_COUNT, str(d / "settled.ckpt"), str(k), str(spheres)]
+                     for k in (steps, 3 * steps)})
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            counted = dict(zip(runs, pool.map(lambda cmd: callgrind_count(cmd, d), runs.values())))
+        contacts = {"LIGGGHTS 3.8": liggghts_result(d, None, None, f"log.count{3 * steps}")["contacts_per_sphere"],
+                    "graindem": float(counted[("graindem", 3 * steps)][1].split()[-1])}
+    per = {code: (counted[(code, 3 * steps)][0] - counted[(code, steps)][0]) / (2 * steps * spheres) for code in contacts}
+    label = f"{n} spheres" if scene == "spheres" else f"{n} grains x {GRAIN[3]} spheres"
+    print(f"\n{label}: {settle} steps to settle, then instructions counted by callgrind on one core from step "
+          f"{steps} to {3 * steps} after the restore")
+    print(f"{'code':<22}{'instructions/sphere-step':>26}{'contacts/sphere':>17}")
+    for code in per:
+        print(f"{code:<22}{per[code]:>26.1f}{contacts[code]:>17.2f}")
+    ratio = per["LIGGGHTS 3.8"] / per["graindem"]
+    print(f"LIGGGHTS/graindem instructions: {ratio:.2f}x (3x would be {per['LIGGGHTS 3.8'] / 3:.0f} a sphere-step for graindem)")
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         scene, *nums, folder = sys.argv[2:]
@@ -403,15 +498,22 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per window")
     ap.add_argument("--repeat", type=int, default=3, help="rounds of timed windows after settling; each code's best is kept")
     ap.add_argument("--grains", type=int, nargs="*", default=[], help="grain counts of the multi-sphere scene")
+    ap.add_argument("--instructions", action="store_true",
+                    help="count instructions a sphere-step with callgrind instead of timing (see above)")
+    ap.add_argument("--count-steps", type=int, default=50, help="--instructions: counted from this many steps to three times as many")
     ap.add_argument("--grain-settle", type=int, default=100000,
                     help="steps before timing the grains (500 grains are at rest after 100 000; 2 000 are still falling after 30 000)")
     args = ap.parse_args()
-    exe = ensure_liggghts()
+    exe = ensure_tool("liggghts")
     print(f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} at the start")
-    for n in args.n:
-        table("spheres", n, args.settle, args.steps, args.repeat, exe)
-    for n in args.grains:
-        table("grains", n, args.grain_settle, args.steps, args.repeat, exe)
+    scenes = [("spheres", n, args.settle) for n in args.n] + [("grains", n, args.grain_settle) for n in args.grains]
+    if args.instructions:
+        ensure_tool("valgrind")
+        for scene, n, settle in scenes:
+            instruction_table(exe, scene, n, settle, args.count_steps)
+        return
+    for scene, n, settle in scenes:
+        table(scene, n, settle, args.steps, args.repeat, exe)
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 

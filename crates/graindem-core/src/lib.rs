@@ -15,6 +15,7 @@ pub mod material;
 pub mod math;
 pub mod neighbor;
 mod pair_contacts;
+mod pair_filter;
 pub mod parallel;
 mod part_balance;
 pub mod shape;

@@ -14,6 +14,7 @@ use crate::forces::Context;
 use crate::lanes::{lane_of, lanes, vec_lanes, LaneMask, Lanes, Real, WIDTH};
 use crate::material::RollingModel;
 use crate::math::*;
+use crate::pair_filter::sort_entries;
 use crate::sphere_view::SphereView;
 
 /// Whether a pair touches this step, and how its rolling torque is to be read.
@@ -307,28 +308,10 @@ impl Touching {
     /// same entries) and computes their contacts; pairs apart get their history reset (those
     /// with one: [`Histories::has_history`]). Entries whose partner is at or
     /// past `limit` are left alone (computed elsewhere). True if an overlap is too deep.
-    // Called once per run: not inlined into the contact pass, its filter keeps its arrays in
-    // registers (inlined, it reloaded them from the stack at every entry: 38 instructions a
-    // sphere-step more on the 10 000-sphere bed).
-    #[inline(never)]
+    #[inline(never)] // once per run: kept apart from the pass's loop over the pairs, so profiles show it
     pub(crate) fn compute(&mut self, ctx: &Context, mut history: Histories, owner: &[u32], partner: &[u32], limit: u32) -> bool {
-        let len = history.pair.len();
-        assert!(len <= RUN && owner.len() == len && partner.len() == len, "a run of at most RUN entries");
-        // Whether a pair touches is a coin toss in a bed: every entry is written and only the
-        // touching ones counted, instead of a branch the CPU mispredicts half the time. The
-        // pairs apart are listed the same way.
-        let (mut n, mut m) = (0, 0);
-        for (e, (&i, &j)) in owner.iter().zip(partner).enumerate() {
-            let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
-            let cut = a.radius + b.radius;
-            let apart = norm2(sub(a.pos, b.pos)) >= cut * cut;
-            let crossing = j >= limit;
-            // n, m <= e < RUN: the masks only tell the compiler so.
-            self.entry[n & (RUN - 1)] = e as u32;
-            n += usize::from(!apart & !crossing);
-            self.parted[m & (RUN - 1)] = e as u32;
-            m += usize::from(apart & !crossing);
-        }
+        assert!(history.pair.len() == owner.len(), "a history for every entry");
+        let (n, m) = sort_entries(ctx.views, owner, partner, limit, &mut self.entry, &mut self.parted);
         self.count = n;
         if history.rolling.is_empty() {
             // Stored whether or not there was one: cheaper than testing three components
