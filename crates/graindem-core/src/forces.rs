@@ -74,7 +74,6 @@ pub(crate) struct Context<'a> {
     pub pieces: LoopPieces,
     /// Overlap, as a fraction of the smaller radius, above which the run stops.
     pub max_overlap: f64,
-    pub gravity: Vec3,
     /// The bodies' second half kick h, once their forces are known (none outside a step).
     pub kick: Option<f64>,
 }
@@ -176,7 +175,7 @@ pub(crate) fn contact_forces(
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             let mut sums = PartSums { force, torque, rolling, energy, track_energy: ctx.any_breakable, b0, views: ctx.views, body };
             for k in 0..sums.force.len() {
-                sums.start(k, ctx.gravity, mass[b0 + k]);
+                sums.start(k);
             }
             let mut too_deep = false;
             too_deep |= part_walls(ctx, ws, cuts[p], wc, scratch);
@@ -258,10 +257,12 @@ struct PartSums<'a> {
 }
 
 impl PartSums<'_> {
-    /// The start of a body's sums: its weight.
+    /// The start of a body's rolling and energy sums; its force and torque start from its
+    /// weight and zero in the refresh ([`crate::sphere_view::refresh`]), where the pass that
+    /// reads them for the kick has their lines in the cache.
     #[inline]
-    fn start(&mut self, k: usize, gravity: Vec3, mass: f64) {
-        (self.force[k], self.torque[k], self.rolling[k], self.energy[k]) = (scale(gravity, mass), ZERO, ZERO, 0.0);
+    fn start(&mut self, k: usize) {
+        (self.rolling[k], self.energy[k]) = (ZERO, 0.0);
     }
 
     /// Body k's force and torque with its spheres' wall contacts `walls` added (its strain

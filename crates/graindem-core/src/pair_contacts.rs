@@ -445,7 +445,7 @@ mod tests {
         let (views, history) = touching_pairs(count);
         let owner: Vec<u32> = (0..count as u32).map(|k| 2 * k).collect();
         let partner: Vec<u32> = (0..count as u32).map(|k| 2 * k + 1).collect();
-        let ctx = |all_fit_lanes| Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes, any_breakable: false, gravity: ZERO, kick: None };
+        let ctx = |all_fit_lanes| Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes, any_breakable: false, kick: None };
 
         // One at a time: the path of pairs whose law does not fit the lanes.
         let mut one = history.clone();
@@ -495,7 +495,7 @@ mod tests {
         let mut pair = vec![PairHistory { tangential: [1e-6, 0.0, -2e-7] }, PairHistory::default(), PairHistory::default()];
         let mut rolling = vec![[0.0, 1e-7, 0.0], [3e-8, 0.0, 1e-8], ZERO];
         fn context<'a>(views: &'a [SphereView], table: &'a [Option<MaterialPair>]) -> Context<'a> {
-            Context { views, table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: false, gravity: ZERO, kick: None }
+            Context { views, table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: false, kick: None }
         }
         let mut t = Touching::default();
         assert!(!t.compute(&context(&views, &table), Histories { pair: &mut pair, rolling: &mut rolling }, &[0, 2, 4], &[1, 3, 5], u32::MAX));

@@ -535,11 +535,11 @@ impl Simulation {
     fn compute_forces(&mut self, team: &Team, kick: Option<f64>) -> Result<bool, SimError> {
         let drift = kick.map(|h| sphere_view::Drift { half_kick: h, dt: self.dt });
         let (items, skin) = (self.pieces.items, self.skin);
-        let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, &mut self.refresh_balance, self.nlist.builds);
+        let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, self.gravity, &mut self.refresh_balance, self.nlist.builds);
         if stale || self.rebuild_requested {
             self.rebuild_list();
             // The rebuild may have reordered the spheres, or bodies changed before it.
-            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, &mut self.refresh_balance, self.nlist.builds);
+            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, self.gravity, &mut self.refresh_balance, self.nlist.builds);
         }
         let ctx = forces::Context {
             views: &self.views,
@@ -550,7 +550,6 @@ impl Simulation {
             dt: self.dt,
             pieces: self.pieces,
             max_overlap: self.max_overlap_fraction,
-            gravity: self.gravity,
             kick,
         };
         let (b, s) = (&mut self.particles.bodies, &self.particles.spheres);

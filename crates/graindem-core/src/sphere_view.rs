@@ -115,13 +115,18 @@ pub(crate) struct Drift {
 /// more than skin/2 from `ref_pos` (or the sphere count changed): the neighbour list is then
 /// stale. One pass over the bodies and their spheres, so one parallel region.
 ///
+/// Each body's force and torque, once read for the kick, are started for the contact pass
+/// that follows: its weight (`gravity` times its mass) and zero. Their lines are in the cache
+/// here; in a pass of their own they were written cold (cachegrind, 10 000 spheres: misses of
+/// a 1 MiB cache 18.2 → 17.3 lines a sphere-step).
+///
 /// With `all = false` only what moves is refreshed (positions, velocities, spins); radius,
 /// mass, inertia and material change only with the bodies themselves (added, broken, reordered),
 /// which always requests a list rebuild, and the refresh after a rebuild passes `all = true`.
 /// Views not yet sized to the spheres (a restored checkpoint) are refreshed in full anyway.
 /// The parts are cut and timed by `balance` (for list build `build`).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool, drift: Option<Drift>, balance: &mut PartBalance, build: u64) -> bool {
+pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<SphereView>, ref_pos: &[Vec3], skin: f64, items: usize, all: bool, drift: Option<Drift>, gravity: Vec3, balance: &mut PartBalance, build: u64) -> bool {
     let n = state.spheres.pos.len();
     let all = all || views.len() != n;
     views.resize(n, SphereView::default());
@@ -138,13 +143,14 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
     let timed = sphere_cuts.len() > 2; // one part has nothing to balance
     let s = &mut state.spheres;
     let moving = (split_mut(pos, &body_cuts), split_mut(vel, &body_cuts), split_mut(orient, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
+    let sums = (split_mut(force, &body_cuts), split_mut(torque, &body_cuts));
     let spheres = (split_mut(&mut s.pos, &sphere_cuts), split_mut(views, &sphere_cuts));
     // What the parts read, as slices held by the closure itself: reached through references to
     // the vectors, each read would be reloaded after every write of the loop (the closure is
     // not inlined where it is also handed to the team: +46 instructions a sphere-step, measured).
-    let (inertia, count, force, torque, mass, first, material) = (&inertia[..], &count[..], &force[..], &torque[..], &mass[..], &first[..], &material[..]);
+    let (inertia, count, mass, first, material) = (&inertia[..], &count[..], &mass[..], &first[..], &material[..]);
     let (offset, radius) = (&s.offset[..], &s.radius[..]);
-    let done = team.map((moving, spheres).into_parts(), move |p, ((x, v, q, l, w), (sphere_pos, sphere_views))| on_avx2(#[inline(always)] || {
+    let done = team.map((moving, sums, spheres).into_parts(), move |p, ((x, v, q, l, w), (force, torque), (sphere_pos, sphere_views))| on_avx2(#[inline(always)] || {
         let started = timed.then(Instant::now);
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
         let mut spheres = PartSpheres { s0, pos: sphere_pos, views: sphere_views, offset, radius, ref_pos, first, count, mass, inertia, material, all, count_changed, lim2, stale: count_changed };
@@ -157,10 +163,11 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
             if let Some(d) = drift.filter(|_| clumps()) {
                 let run = k..k + WIDTH;
                 let (mut xs, mut vs, mut qs, mut ls, mut ws) = (copy(&x[run.clone()]), copy(&v[run.clone()]), copy(&q[run.clone()]), copy(&l[run.clone()]), copy(&w[run.clone()]));
-                let (ib, fb, tb, mb) = (copy(&inertia[i..i + WIDTH]), copy(&force[i..i + WIDTH]), copy(&torque[i..i + WIDTH]), copy(&mass[i..i + WIDTH]));
+                let (ib, fb, tb, mb) = (copy(&inertia[i..i + WIDTH]), copy(&force[run.clone()]), copy(&torque[run.clone()]), copy(&mass[i..i + WIDTH]));
                 if kick_drift_clumps(&mut xs, &mut vs, &mut qs, &mut ls, &mut ws, &ib, &fb, &tb, &mb, d.half_kick, d.dt) {
                     for g in 0..WIDTH {
                         (x[k + g], v[k + g], q[k + g], l[k + g], w[k + g]) = (xs[g], vs[g], qs[g], ls[g], ws[g]);
+                        (force[k + g], torque[k + g]) = (scale(gravity, mb[g]), ZERO);
                         spheres.move_with(i + g, xs[g], qs[g], vs[g], ws[g]);
                     }
                     k += WIDTH;
@@ -169,9 +176,10 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
             }
             let (mut xk, mut vk, mut qk, mut lk, mut wk) = (x[k], v[k], q[k], l[k], w[k]);
             if let Some(d) = drift {
-                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[i], torque[i], mass[i], d.half_kick, d.dt);
+                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[k], torque[k], mass[i], d.half_kick, d.dt);
                 (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
             }
+            (force[k], torque[k]) = (scale(gravity, mass[i]), ZERO);
             spheres.move_with(i, xk, qk, vk, wk);
             k += 1;
         }
