@@ -78,8 +78,9 @@ const PACK: [[u8; 16]; 16] = {
 };
 
 /// [`sort_entries`] four entries at a time; the run's last entries (under four) one by one.
-/// None, and nothing written, if some index is past the views: the one-by-one test then
-/// reports it as an out-of-bounds index.
+/// None, and nothing written, if some index is past the views (the one-by-one test then
+/// reports it as out of bounds) or not below i32::MAX (the partners are compared as i32; the
+/// one-by-one test then sorts the run).
 // Gathers (vgatherdpd) made the pass slower than one entry at a time on this machine's Skylake
 // cores: each sphere's four doubles are loaded whole and the entries' vectors transposed.
 #[cfg(target_arch = "x86_64")]
