@@ -1,4 +1,4 @@
-"""Walls beyond the plane: cylinders, rotation about an axis, and the torque walls report."""
+"""Walls beyond the plane: cylinders, rectangles, rotation about an axis, and the torque walls report."""
 import math
 
 import numpy as np
@@ -84,3 +84,36 @@ def test_moving_plane_drags_a_resting_sphere_by_friction():
     sim.run(duration=0.3)
     v = sim.velocities()[0, 0]
     assert v == pytest.approx(2 / 7 * 0.1, rel=0.02)
+
+
+def slide(add_wall, start=(0.002, 0.002), duration=0.03) -> gd.Simulation:
+    """A sphere launched sliding, without spin, over a wall lying in z = 0."""
+    sim = sim_with((0, 0, -9.81))
+    add_wall(sim)
+    sim.add_sphere(center=(*start, R), radius=R, material=WHEAT, velocity=(0.3, 0.05, 0.0))
+    sim.run(duration=duration)
+    return sim
+
+
+def test_a_sphere_slides_over_a_rectangle_as_over_its_plane():
+    rect = lambda sim: sim.add_rectangle((0, 0, 0), (0.02, 0, 0), (0, 0.01, 0), STEEL)  # noqa: E731
+    plane = lambda sim: sim.add_plane((0, 0, 0), (0, 0, 1), STEEL)  # noqa: E731
+    on_rect, on_plane = slide(rect), slide(plane)
+    x, y, _ = on_rect.positions()[0]
+    # The path crosses the rectangle's diagonal (y = x/2, from above it to below), where a
+    # two-triangle mesh changes face, and stays over the face. Over the face the rectangle's
+    # contact is the plane's (the same corner, the same arithmetic), so the runs agree to the bit.
+    assert y < x / 2 and x < 0.02 - R and y < 0.01 - R
+    for get in ("positions", "velocities", "angular_velocities"):
+        np.testing.assert_array_equal(getattr(on_rect, get)(), getattr(on_plane, get)())
+    # Past an edge there is nothing: a sphere beyond it falls freely.
+    off = slide(rect, start=(0.02 + 1.01 * R, 0.005), duration=0.02)
+    assert off.positions()[0, 2] == pytest.approx(R - 0.5 * 9.81 * off.time**2, rel=1e-9)
+
+
+def test_a_rectangle_needs_perpendicular_edges():
+    sim = sim_with((0, 0, -9.81))
+    with pytest.raises(ValueError, match=r"edge_b = \[0.001, 0.01, 0.0\] must be perpendicular to edge_a"):
+        sim.add_rectangle((0, 0, 0), (0.01, 0, 0), (0.001, 0.01, 0), STEEL)
+    with pytest.raises(ValueError, match=r"edge_a = \[0.0, 0.0, 0.0\] must be a non-zero vector"):
+        sim.add_rectangle((0, 0, 0), (0, 0, 0), (0, 0.01, 0), STEEL)

@@ -90,6 +90,9 @@ class Simulation:
     ) -> int:
         """Finite cylinder from `base` (m) along `axis`, radius and length m, optionally capped
         with end discs. Returns the wall index."""
+    def add_rectangle(self, corner: _Vec3, edge_a: _Vec3, edge_b: _Vec3, material: int) -> int:
+        """Flat rectangle from `corner` (m) spanned by two perpendicular edge vectors (m),
+        contactable from both sides. Returns the wall index."""
     def add_mesh(self, vertices: Sequence[_Vec3], triangles: Sequence[tuple[int, int, int]], material: int) -> int:
         """Triangle mesh: vertices m, triangles as vertex indices. Returns the wall index."""
     def remove_wall(self, w: int) -> None:

@@ -155,6 +155,13 @@ class Simulation:
         """Infinite one-sided plane; particles stay on the side `normal` points to."""
         return Wall(self, self._core.add_plane(_vec3("point", point), _vec3("normal", normal), self._material_id(material)))
 
+    def add_rectangle(self, corner, edge_a, edge_b, material: Material) -> Wall:
+        """Flat rectangle spanned by two perpendicular edge vectors (m) from a corner (m),
+        contactable from both sides (a floor beside a slot, a baffle); for other flat shapes use
+        add_mesh."""
+        return Wall(self, self._core.add_rectangle(_vec3("corner", corner), _vec3("edge_a", edge_a),
+                                                   _vec3("edge_b", edge_b), self._material_id(material)))
+
     def add_box(self, lo, hi, material: Material, open_faces=()) -> Wall:
         """Axis-aligned box holding particles inside; open_faces from "-x","+x","-y","+y","-z","+z"."""
         return Wall(self, self._core.add_box(_vec3("lo", lo), _vec3("hi", hi), self._material_id(material), list(open_faces)))

@@ -6,7 +6,7 @@ use pyo3::types::{PyByteArray, PyDict};
 use std::path::PathBuf;
 
 use graindem_core::breakage::TavaresParams;
-use graindem_core::geometry::{BoxInside, Cylinder, Plane, TriMesh, Velocity, WallShape};
+use graindem_core::geometry::{BoxInside, Cylinder, Plane, Rectangle, TriMesh, Velocity, WallShape};
 use graindem_core::io::{checkpoint, vtk::VtkOutput};
 use graindem_core::math::normalized;
 use graindem_core::shape::{union_mass_properties, MassProperties, DEFAULT_RESOLUTION};
@@ -134,6 +134,11 @@ impl PySimulation {
             return Err(PyValueError::new_err(format!("normal = {normal:?} must be a non-zero finite vector")));
         }
         self.sim.add_wall(WallShape::Plane(Plane { point, normal: n }), material).map_err(to_py)
+    }
+
+    fn add_rectangle(&mut self, corner: [f64; 3], edge_a: [f64; 3], edge_b: [f64; 3], material: u32) -> PyResult<u32> {
+        let q = Rectangle::new(corner, edge_a, edge_b).map_err(to_py)?;
+        self.sim.add_wall(WallShape::Rectangle(q), material).map_err(to_py)
     }
 
     #[pyo3(signature = (lo, hi, material, open_faces=Vec::new()))]

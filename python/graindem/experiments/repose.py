@@ -34,7 +34,7 @@ import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
 from graindem.experiments.grains import GrainFactory, random_orientations
 from graindem.experiments.physics import SECTIONS, read_physics
-from graindem.experiments.running import read_output, rectangle, run_until, setup_output
+from graindem.experiments.running import read_output, run_until, setup_output
 
 __all__ = ["FIELDS", "run", "pile_angle"]
 
@@ -196,9 +196,9 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     created = float(sim.masses().sum())
     upper_top = max(floor_z + p["upper_height"], fill_top)
     sim.add_box((0.0, 0.0, floor_z), (lu, depth, upper_top), wall, open_faces=("-z", "+z"))
-    rectangle(sim, (0.0, 0.0, floor_z), (lu - s, 0.0, 0.0), (0.0, depth, 0.0), wall)
+    sim.add_rectangle((0.0, 0.0, floor_z), (lu - s, 0.0, 0.0), (0.0, depth, 0.0), wall)
     margin = grain_length
-    baffle = rectangle(sim, (lu - s - margin, 0.0, floor_z), (s + 2 * margin, 0.0, 0.0), (0.0, depth, 0.0), wall)
+    baffle = sim.add_rectangle((lu - s - margin, 0.0, floor_z), (s + 2 * margin, 0.0, 0.0), (0.0, depth, 0.0), wall)
     sim.add_box((lu - ll, 0.0, 0.0), (lu, depth, p["lower_height"]), wall, open_faces=("+z",))
     # catches grains that leave the boxes, so they are counted instead of falling forever
     sim.add_plane((0.0, 0.0, -0.05), (0.0, 0.0, 1.0), wall)

@@ -1,16 +1,14 @@
-"""Pieces every experiment shares: the [output] section, running until a condition, walls as meshes."""
+"""Pieces every experiment shares: the [output] section, running until a condition."""
 from __future__ import annotations
 
 import weakref
-
-import numpy as np
 
 import graindem as gd
 from graindem.core_share import current_share
 from graindem.experiments.config import Field, read_section
 from graindem.progress import Progress
 
-__all__ = ["OUTPUT_FIELDS", "read_output", "run_until", "rectangle"]
+__all__ = ["OUTPUT_FIELDS", "read_output", "run_until"]
 
 OUTPUT_FIELDS = {
     "vtk_interval": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.0,
@@ -69,8 +67,3 @@ def _follow_core_share(sim: gd.Simulation) -> None:
     if share is not None and share != sim.threads:
         sim.threads = share
 
-
-def rectangle(sim: gd.Simulation, corner, edge_a, edge_b, material: gd.Material) -> gd.Wall:
-    """A flat rectangular mesh wall spanned by two edge vectors from a corner (m)."""
-    c, a, b = (np.asarray(v, dtype=float) for v in (corner, edge_a, edge_b))
-    return sim.add_mesh([c, c + a, c + a + b, c + b], [(0, 1, 2), (0, 2, 3)], material)

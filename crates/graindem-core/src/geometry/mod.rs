@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 pub use kinematics::{Motion, Velocity};
 pub use mesh::{MeshScratch, TriMesh};
-pub use primitives::{BoxInside, Cylinder, Plane};
+pub use primitives::{BoxInside, Cylinder, Plane, Rectangle};
 
 use crate::math::*;
 
@@ -30,6 +30,7 @@ pub struct WallHit {
 pub enum WallShape {
     Plane(Plane),
     Box(BoxInside),
+    Rectangle(Rectangle),
     Cylinder(Cylinder),
     Mesh(TriMesh),
 }
@@ -50,6 +51,7 @@ impl Wall {
         let pivot = match &shape {
             WallShape::Plane(p) => p.point,
             WallShape::Box(b) => scale(add(b.lo, b.hi), 0.5),
+            WallShape::Rectangle(q) => q.centre(),
             WallShape::Cylinder(c) => add(c.base, scale(c.axis, 0.5 * c.length)),
             WallShape::Mesh(m) => m.centroid(),
         };
@@ -74,6 +76,7 @@ impl Wall {
         match &self.shape {
             WallShape::Plane(p) => p.hits(cr, r, 0, out),
             WallShape::Box(b) => b.hits(cr, r, out),
+            WallShape::Rectangle(q) => q.hits(cr, r, out),
             WallShape::Cylinder(cy) => cy.hits(cr, r, out),
             WallShape::Mesh(m) => m.hits(cr, r, scratch, out),
         }
@@ -101,6 +104,7 @@ impl Wall {
                 (v, vec![[0, 1, 2], [0, 2, 3]])
             }
             WallShape::Box(b) => b.triangles(),
+            WallShape::Rectangle(q) => q.triangles(),
             WallShape::Cylinder(c) => c.triangles(48),
             WallShape::Mesh(m) => (m.vertices.clone(), m.triangles.clone()),
         };

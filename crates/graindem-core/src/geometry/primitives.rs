@@ -1,7 +1,8 @@
-//! Analytic walls: infinite plane, box (particles inside), finite cylinder.
+//! Analytic walls: infinite plane, rectangle, box (particles inside), finite cylinder.
 use serde::{Deserialize, Serialize};
 
 use super::WallHit;
+use crate::error::SimError;
 use crate::math::*;
 
 /// One-sided plane; particles live on the side the normal points to.
@@ -20,6 +21,74 @@ impl Plane {
         if d < r && d > -r {
             out.push(WallHit { point: sub(c, scale(self.normal, d)), normal: self.normal, overlap: r - d, feature });
         }
+    }
+}
+
+/// Flat rectangle (a floor with a slot beside it, a baffle), contactable from both sides as a
+/// mesh is. One analytic closest point replaces the two triangles a mesh needs, with their sort
+/// and shadow test (~400 instructions a sphere near the paper's repose floor), and a sphere
+/// sliding over it keeps one contact history instead of starting a new one at the diagonal.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Rectangle {
+    pub corner: Vec3,
+    /// Unit directions of the two edges from the corner, and the edges' lengths.
+    pub axes: [Vec3; 2],
+    pub lengths: [f64; 2],
+    /// axes[0] × axes[1]: the side a sphere exactly in the plane is pushed to.
+    pub normal: Vec3,
+}
+
+impl Rectangle {
+    /// The rectangle spanned by two perpendicular edge vectors from a corner.
+    pub fn new(corner: Vec3, edge_a: Vec3, edge_b: Vec3) -> Result<Self, SimError> {
+        for (name, v) in [("corner", corner), ("edge_a", edge_a), ("edge_b", edge_b)] {
+            if !is_finite(v) {
+                return Err(SimError::InvalidInput(format!("rectangle {name} = {v:?} must be finite")));
+            }
+        }
+        let (la, lb) = (norm(edge_a), norm(edge_b));
+        for (name, v, l) in [("edge_a", edge_a, la), ("edge_b", edge_b, lb)] {
+            if !(l > 0.0) {
+                return Err(SimError::InvalidInput(format!("rectangle {name} = {v:?} must be a non-zero vector")));
+            }
+        }
+        let axes = [scale(edge_a, 1.0 / la), scale(edge_b, 1.0 / lb)];
+        let cosine = dot(axes[0], axes[1]);
+        if cosine.abs() > 1e-9 {
+            return Err(SimError::InvalidInput(format!(
+                "rectangle edge_b = {edge_b:?} must be perpendicular to edge_a = {edge_a:?} (the cosine between them is {cosine:.3e}, allowed |cos| <= 1e-9); other quadrilaterals are meshes"
+            )));
+        }
+        Ok(Rectangle { corner, axes, lengths: [la, lb], normal: normalized(cross(axes[0], axes[1])) })
+    }
+
+    pub fn hits(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
+        let rel = sub(c, self.corner);
+        let h = dot(rel, self.normal);
+        if !(h.abs() < r) {
+            return;
+        }
+        let (s, t) = (dot(rel, self.axes[0]), dot(rel, self.axes[1]));
+        let (sc, tc) = (s.clamp(0.0, self.lengths[0]), t.clamp(0.0, self.lengths[1]));
+        if sc == s && tc == t {
+            // Over the face: the contact is along the normal, on the sphere's side of it.
+            let normal = if h < 0.0 { scale(self.normal, -1.0) } else { self.normal };
+            out.push(WallHit { point: sub(c, scale(self.normal, h)), normal, overlap: r - h.abs(), feature: 0 });
+        } else {
+            let q = add(self.corner, add(scale(self.axes[0], sc), scale(self.axes[1], tc)));
+            push_sphere_point(c, r, q, 0, out);
+        }
+    }
+
+    pub fn triangles(&self) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let (a, b) = (scale(self.axes[0], self.lengths[0]), scale(self.axes[1], self.lengths[1]));
+        let c = self.corner;
+        (vec![c, add(c, a), add(add(c, a), b), add(c, b)], vec![[0, 1, 2], [0, 2, 3]])
+    }
+
+    pub fn centre(&self) -> Vec3 {
+        let (a, b) = (scale(self.axes[0], self.lengths[0]), scale(self.axes[1], self.lengths[1]));
+        add(self.corner, scale(add(a, b), 0.5))
     }
 }
 
@@ -139,5 +208,97 @@ pub fn push_sphere_point(c: Vec3, r: f64, q: Vec3, feature: u32, out: &mut Vec<W
     if dist2 < r * r && dist2 > 0.0 {
         let dist = dist2.sqrt();
         out.push(WallHit { point: q, normal: scale(d, 1.0 / dist), overlap: r - dist, feature });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{MeshScratch, TriMesh};
+
+    /// A tilted rectangle, off the axes, and the two triangles of the same rectangle.
+    fn tilted() -> (Rectangle, TriMesh) {
+        let corner = [0.003, -0.002, 0.01];
+        let (a, b) = ([0.02, 0.01, 0.0], [-0.0012, 0.0024, 0.006]);
+        assert!(dot(a, b).abs() < 1e-18);
+        let q = Rectangle::new(corner, a, b).unwrap();
+        let v = vec![corner, add(corner, a), add(add(corner, a), b), add(corner, b)];
+        (q, TriMesh::new(v, vec![[0, 1, 2], [0, 2, 3]]).unwrap())
+    }
+
+    /// Both find the closest point of the same flat patch, so they agree up to rounding: 1e-15 m
+    /// on points ~0.02 m from the origin is a few ulps, 1e-12 on unit normals likewise (a
+    /// near-edge normal divides by a distance down to ~1e-4 m). Only the feature differs: the
+    /// mesh names a triangle, the rectangle has one face. Centres exactly in the plane are left
+    /// out: there the mesh's normal is the direction of a rounding residue (the closed-form test
+    /// below has the rectangle's).
+    #[test]
+    fn a_rectangle_touches_spheres_as_its_two_triangles_do() {
+        let (q, mesh) = tilted();
+        let (u, w, n) = (q.axes[0], q.axes[1], q.normal);
+        let r = 1e-3;
+        let (mut scratch, mut reached, mut off_face) = (MeshScratch::default(), 0, 0);
+        for i in -3..=27 {
+            for j in -3..=19 {
+                for h in [-1.3e-3, -7e-4, -1e-4, 2e-4, 9e-4, 1.1e-3] {
+                    let (s, t) = (-2e-3 + 9.3e-4 * i as f64, -2e-3 + 4.7e-4 * j as f64);
+                    let c = add(q.corner, add(add(scale(u, s), scale(w, t)), scale(n, h)));
+                    let (mut a, mut b) = (Vec::new(), Vec::new());
+                    q.hits(c, r, &mut a);
+                    mesh.hits(c, r, &mut scratch, &mut b);
+                    assert_eq!(a.len(), b.len(), "sphere at s = {s}, t = {t}, h = {h}: {a:?} vs {b:?}");
+                    for (x, y) in a.iter().zip(&b) {
+                        assert!(norm(sub(x.point, y.point)) < 1e-15, "{x:?} vs {y:?}");
+                        assert!(norm(sub(x.normal, y.normal)) < 1e-12, "{x:?} vs {y:?}");
+                        assert!((x.overlap - y.overlap).abs() < 1e-15, "{x:?} vs {y:?}");
+                        assert_eq!(x.feature, 0);
+                    }
+                    reached += usize::from(!a.is_empty());
+                    let inside = (0.0..=q.lengths[0]).contains(&s) && (0.0..=q.lengths[1]).contains(&t);
+                    off_face += usize::from(!a.is_empty() && !inside);
+                }
+            }
+        }
+        assert!(reached > 1500 && off_face > 300, "faces, edges and corners are reached ({reached} spheres, {off_face} off the face)");
+    }
+
+    /// Closed forms: over the face the overlap is r − |h| along ±n; past an edge it is
+    /// r − √(e² + h²) towards the edge; past a corner, towards the corner.
+    #[test]
+    fn a_rectangle_touches_face_edge_and_corner_by_the_closed_forms() {
+        let q = Rectangle::new([0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.004, 0.0]).unwrap();
+        let r = 1e-3;
+        let one = |c: Vec3| {
+            let mut out = Vec::new();
+            q.hits(c, r, &mut out);
+            assert!(out.len() <= 1, "{out:?}");
+            out.first().copied()
+        };
+        let h = one([0.005, 0.002, 4e-4]).unwrap();
+        assert_eq!((h.normal, h.point), ([0.0, 0.0, 1.0], [0.005, 0.002, 0.0]));
+        assert!((h.overlap - 6e-4).abs() < 1e-18);
+        let h = one([0.005, 0.002, -3e-4]).unwrap();
+        assert_eq!(h.normal, [0.0, 0.0, -1.0]);
+        assert!((h.overlap - 7e-4).abs() < 1e-18);
+        let h = one([0.005, 0.002, 0.0]).unwrap();
+        assert_eq!((h.normal, h.overlap), ([0.0, 0.0, 1.0], r));
+        let (e, z) = (3e-4, 4e-4);
+        let h = one([0.01 + e, 0.001, z]).unwrap();
+        assert!((h.overlap - (r - 5e-4)).abs() < 1e-15 && norm(sub(h.normal, [0.6, 0.0, 0.8])) < 1e-12, "{h:?}");
+        let h = one([-2e-4, 0.004 + 2e-4, 1e-4]).unwrap();
+        assert!((h.overlap - (r - 3e-4)).abs() < 1e-15 && norm(sub(h.point, [0.0, 0.004, 0.0])) < 1e-18, "{h:?}");
+        assert_eq!(one([0.005, 0.002, 1e-3]), None);
+        assert_eq!(one([0.01 + 7e-4, 0.002, 8e-4]), None);
+    }
+
+    #[test]
+    fn a_rectangle_refuses_edges_it_cannot_span() {
+        let err = |a: Vec3, b: Vec3| Rectangle::new(ZERO, a, b).unwrap_err().to_string();
+        let e = err([0.01, 0.0, 0.0], [0.001, 0.01, 0.0]);
+        assert!(e.contains("edge_b") && e.contains("perpendicular") && e.contains("1e-9"), "{e}");
+        let e = err([0.0; 3], [0.0, 0.01, 0.0]);
+        assert!(e.contains("edge_a = [0.0, 0.0, 0.0]") && e.contains("non-zero"), "{e}");
+        let e = err([0.01, 0.0, 0.0], [0.0, f64::NAN, 0.0]);
+        assert!(e.contains("edge_b") && e.contains("finite"), "{e}");
     }
 }

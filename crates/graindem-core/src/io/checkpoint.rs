@@ -11,10 +11,11 @@ use crate::simulation::Simulation;
 pub const FORMAT: &str = "graindem-checkpoint";
 /// Raised whenever the stored state changes shape; files of other versions are refused with a
 /// message, except those in [`READABLE_VERSIONS`].
-pub const FORMAT_VERSION: u32 = 4;
-/// Versions this build reads: 3 differs from 4 only by a pair's overlap in the contact
-/// histories, which is no longer kept (and is ignored when read).
-pub const READABLE_VERSIONS: [u32; 2] = [3, FORMAT_VERSION];
+pub const FORMAT_VERSION: u32 = 5;
+/// Versions this build reads: 4 differs from 5 only in having no rectangle walls (so a build
+/// that cannot read one refuses the file by its version); 3 differs from 4 only by a pair's
+/// overlap in the contact histories, which is no longer kept (and is ignored when read).
+pub const READABLE_VERSIONS: [u32; 3] = [3, 4, FORMAT_VERSION];
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
@@ -99,7 +100,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("graindem-ckpt-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let sim = Simulation::new([0.0, 0.0, -9.81], 1).unwrap();
-        for (version, readable) in [(3, true), (FORMAT_VERSION, true), (2, false), (FORMAT_VERSION + 1, false)] {
+        for (version, readable) in [(3, true), (4, true), (FORMAT_VERSION, true), (2, false), (FORMAT_VERSION + 1, false)] {
             let path = dir.join(format!("v{version}.ckpt"));
             let ck = Checkpoint { format: FORMAT.into(), format_version: version, graindem_version: "0".into(), simulation: sim.clone() };
             let mut bytes = Vec::new();
@@ -109,7 +110,7 @@ mod tests {
                 Ok(_) => assert!(readable, "version {version} loaded"),
                 Err(e) => {
                     let msg = e.to_string();
-                    assert!(!readable && msg.contains(&format!("version {version} ")) && msg.contains("[3, 4]"), "{msg}");
+                    assert!(!readable && msg.contains(&format!("version {version} ")) && msg.contains("[3, 4, 5]"), "{msg}");
                 }
             }
         }
