@@ -26,8 +26,9 @@ impl Plane {
 
 /// Flat rectangle (a floor with a slot beside it, a baffle), contactable from both sides as a
 /// mesh is. One analytic closest point replaces the two triangles a mesh needs, with their sort
-/// and shadow test (~400 instructions a sphere near the paper's repose floor), and a sphere
-/// sliding over it keeps one contact history instead of starting a new one at the diagonal.
+/// and shadow test (32 instructions a sphere against 362, callgrind, the paper's repose floor
+/// and baffle), and a sphere sliding over it keeps one contact history instead of starting a
+/// new one at the diagonal.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Rectangle {
     pub corner: Vec3,
