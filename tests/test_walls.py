@@ -96,8 +96,8 @@ def slide(add_wall, start=(0.002, 0.002), duration=0.03) -> gd.Simulation:
 
 
 def test_a_sphere_slides_over_a_rectangle_as_over_its_plane():
-    rect = lambda sim: sim.add_rectangle((0, 0, 0), (0.02, 0, 0), (0, 0.01, 0), STEEL)  # noqa: E731
-    plane = lambda sim: sim.add_plane((0, 0, 0), (0, 0, 1), STEEL)  # noqa: E731
+    rect = lambda sim: sim.add_rectangle((0, 0, 0), (0.02, 0, 0), (0, 0.01, 0), STEEL)
+    plane = lambda sim: sim.add_plane((0, 0, 0), (0, 0, 1), STEEL)
     on_rect, on_plane = slide(rect), slide(plane)
     x, y, _ = on_rect.positions()[0]
     # The path crosses the rectangle's diagonal (y = x/2, from above it to below), where a

@@ -20,8 +20,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import graindem.experiments.repose as repose
-from graindem.experiments import run_experiment
+from graindem.experiments import repose, run_experiment
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "examples/zhoumai22/experiments/repose.toml"
