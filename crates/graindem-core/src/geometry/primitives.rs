@@ -81,14 +81,18 @@ impl Rectangle {
         }
     }
 
+    /// The two edge vectors from the corner.
+    fn edges(&self) -> (Vec3, Vec3) {
+        (scale(self.axes[0], self.lengths[0]), scale(self.axes[1], self.lengths[1]))
+    }
+
     pub fn triangles(&self) -> (Vec<Vec3>, Vec<[u32; 3]>) {
-        let (a, b) = (scale(self.axes[0], self.lengths[0]), scale(self.axes[1], self.lengths[1]));
-        let c = self.corner;
+        let ((a, b), c) = (self.edges(), self.corner);
         (vec![c, add(c, a), add(add(c, a), b), add(c, b)], vec![[0, 1, 2], [0, 2, 3]])
     }
 
     pub fn centre(&self) -> Vec3 {
-        let (a, b) = (scale(self.axes[0], self.lengths[0]), scale(self.axes[1], self.lengths[1]));
+        let (a, b) = self.edges();
         add(self.corner, scale(add(a, b), 0.5))
     }
 }
