@@ -117,3 +117,29 @@ def test_a_rectangle_needs_perpendicular_edges():
         sim.add_rectangle((0, 0, 0), (0.01, 0, 0), (0.001, 0.01, 0), STEEL)
     with pytest.raises(ValueError, match=r"edge_a = \[0.0, 0.0, 0.0\] must be a non-zero vector"):
         sim.add_rectangle((0, 0, 0), (0, 0, 0), (0, 0.01, 0), STEEL)
+
+
+def stacked_boxes(sim):
+    """The repose test's two boxes as boxes: an upper one open at both ends on a longer lower one."""
+    upper = sim.add_box((0, 0, 0.03), (0.04, 0.01, 0.08), STEEL, open_faces=("-z", "+z"))
+    lower = sim.add_box((-0.03, 0, 0), (0.04, 0.01, 0.03), STEEL, open_faces=("+z",))
+    return upper, lower
+
+
+def test_a_box_side_ends_at_the_box_edges():
+    # A sphere sliding (no friction) along the lower box's floor passes under the upper box's
+    # left side at x = 0: that side ends at the upper box's open bottom, 30 mm up.
+    sim = sim_with((0, 0, -9.81), friction=0.0)
+    sim.add_sphere((0.01, 0.005, R), R, WHEAT, velocity=(-0.2, 0, 0))
+    upper, lower = stacked_boxes(sim)
+    sim.run(duration=0.1)
+    assert sim.positions()[0, 0] == pytest.approx(0.01 - 0.2 * sim.time, rel=1e-9)
+    assert sim.positions()[0, 0] < -0.009
+    # At rest against the side y = 0 that both boxes have, a sphere loads the lower box's side
+    # with its weight and the upper box not at all (not half each, as two planes would).
+    sim = sim_with((0, -9.81, 0))
+    sim.add_sphere((0.02, R, 0.015), R, WHEAT)
+    upper, lower = stacked_boxes(sim)
+    sim.run(duration=0.3)
+    assert list(upper.force) == [0.0, 0.0, 0.0]
+    assert lower.force == pytest.approx([0, -weight(), 0], rel=1e-4, abs=1e-6 * weight())

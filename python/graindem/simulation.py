@@ -163,7 +163,9 @@ class Simulation:
                                                    _vec3("edge_b", edge_b), self._material_id(material)))
 
     def add_box(self, lo, hi, material: Material, open_faces=()) -> Wall:
-        """Axis-aligned box holding particles inside; open_faces from "-x","+x","-y","+y","-z","+z"."""
+        """Axis-aligned box holding particles inside; open_faces from "-x","+x","-y","+y","-z","+z".
+        Each side ends at the box's edges: a particle out through an open face meets a side only
+        at its rim, and boxes stacked open end on open end do not reach into each other."""
         return Wall(self, self._core.add_box(_vec3("lo", lo), _vec3("hi", hi), self._material_id(material), list(open_faces)))
 
     def add_cylinder(self, base, axis, radius: float, length: float, material: Material, capped: bool = False) -> Wall:

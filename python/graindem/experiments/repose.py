@@ -2,7 +2,7 @@
 
 Geometry (x along the boxes, y across, z up): the upper box [0, Lu] × [0, D] has a floor with
 a discharge slot [Lu − S, Lu] at its right end, closed by a baffle; the lower box [Lu − Ll, Lu]
-sits under it, right walls aligned. Grains are inserted at random places and orientations in a
+sits under it, right walls aligned (the walls are built one per surface: see `run`). Grains are inserted at random places and orientations in a
 column over the upper floor, none overlapping (`_fill`), fall and settle until the kinetic energy
 is below ½·M·v_rest²; the baffle then slides out along +y at the set speed and is removed once
 clear; the grains flow until the kinetic energy is below the same threshold. Two piles remain:
@@ -195,13 +195,19 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     ids, fill_top, grain_length, grain_thickness = _fill(sim, factory, rng, p, physics.wheat, floor_z)
     created = float(sim.masses().sum())
     upper_top = max(floor_z + p["upper_height"], fill_top)
-    sim.add_box((0.0, 0.0, floor_z), (lu, depth, upper_top), wall, open_faces=("-z", "+z"))
+    # One wall for each surface the grains meet. The front, back and right walls are the two
+    # boxes' both: planes, not two boxes' sides meeting at the upper floor (a seam there, where
+    # a grain at the junction touches both). Planes close the lower box too: nothing leaves it.
+    sim.add_plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), wall)
+    sim.add_plane((0.0, depth, 0.0), (0.0, -1.0, 0.0), wall)
+    sim.add_plane((lu, 0.0, 0.0), (-1.0, 0.0, 0.0), wall)
+    sim.add_plane((lu - ll, 0.0, 0.0), (1.0, 0.0, 0.0), wall)
+    sim.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), wall)
+    # the upper box's left wall, from its floor up, and its floor beside the slot
+    sim.add_rectangle((0.0, 0.0, floor_z), (0.0, depth, 0.0), (0.0, 0.0, upper_top - floor_z), wall)
     sim.add_rectangle((0.0, 0.0, floor_z), (lu - s, 0.0, 0.0), (0.0, depth, 0.0), wall)
     margin = grain_length
     baffle = sim.add_rectangle((lu - s - margin, 0.0, floor_z), (s + 2 * margin, 0.0, 0.0), (0.0, depth, 0.0), wall)
-    sim.add_box((lu - ll, 0.0, 0.0), (lu, depth, p["lower_height"]), wall, open_faces=("+z",))
-    # catches grains that leave the boxes, so they are counted instead of falling forever
-    sim.add_plane((0.0, 0.0, -0.05), (0.0, 0.0, 1.0), wall)
     # The engine's default with clumps is 10 % of the Rayleigh time, for clumps pressed by many
     # contacts at once (between plates); a gravity-driven pile never loads a grain like that,
     # and 20 % is stable here and twice as fast.

@@ -98,6 +98,8 @@ impl Rectangle {
 }
 
 /// Axis-aligned box (in the wall's rest frame) holding particles inside; faces can be left open.
+/// Each closed face is the box's side, ending at the box's edges: boxes stacked on each other
+/// (an open bottom over an open top) do not reach into each other.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BoxInside {
     pub lo: Vec3,
@@ -107,8 +109,32 @@ pub struct BoxInside {
 }
 
 impl BoxInside {
-    /// Each closed face is a plane facing inwards (see [`Plane::hits`]).
+    /// A centre within the box's span on a closed face's other two axes touches the face
+    /// along its axis, as a plane facing inwards does (see [`Plane::hits`]: one behind it by up
+    /// to r is caught too). A centre beyond the box on one of those axes (out through an open
+    /// face) can touch only the face's rim, its closest point; one also behind the face is
+    /// outside the box and touches nothing of it.
     pub fn hits(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
+        // A centre inside the box is within every face's span: the faces then need no span
+        // test (asked of each face in reach, it cost the bed of grains 2.3 % a step).
+        if (0..3).all(|b| c[b] >= self.lo[b] && c[b] <= self.hi[b]) {
+            self.face_hits::<false>(c, r, out);
+        } else {
+            self.face_hits_outside(c, r, out);
+        }
+    }
+
+    /// [`BoxInside::hits`] of a centre outside the box: through an open face or a closed one.
+    #[inline(never)]
+    fn face_hits_outside(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
+        self.face_hits::<true>(c, r, out);
+    }
+
+    /// [`BoxInside::hits`], the span of each face in reach tested with `SPAN` (else the
+    /// centre is inside the box).
+    #[inline(always)]
+    fn face_hits<const SPAN: bool>(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
+        let within = |b: usize| !SPAN || (c[b] >= self.lo[b] && c[b] <= self.hi[b]);
         for axis in 0..3 {
             for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
                 let face = 2 * axis + side;
@@ -117,13 +143,22 @@ impl BoxInside {
                 if self.open[face] || !(d < r && d > -r) {
                     continue;
                 }
-                let (mut normal, mut point) = (ZERO, c);
-                normal[axis] = sign;
-                point[axis] = if side == 0 { self.lo[axis] } else { self.hi[axis] };
-                out.push(WallHit { point, normal, overlap: r - d, feature: face as u32 });
+                let plane = if side == 0 { self.lo[axis] } else { self.hi[axis] };
+                if within((axis + 1) % 3) && within((axis + 2) % 3) {
+                    let (mut normal, mut point) = (ZERO, c);
+                    normal[axis] = sign;
+                    point[axis] = plane;
+                    out.push(WallHit { point, normal, overlap: r - d, feature: face as u32 });
+                } else if d >= 0.0 {
+                    // beyond the span: the face's rim, its closest point
+                    let mut rim: Vec3 = std::array::from_fn(|b| c[b].clamp(self.lo[b], self.hi[b]));
+                    rim[axis] = plane;
+                    push_sphere_point(c, r, rim, face as u32, out);
+                }
             }
         }
     }
+
     pub fn triangles(&self) -> (Vec<Vec3>, Vec<[u32; 3]>) {
         let (l, h) = (self.lo, self.hi);
         let v: Vec<Vec3> = (0..8)
@@ -294,6 +329,44 @@ mod tests {
         assert!((h.overlap - (r - 3e-4)).abs() < 1e-15 && norm(sub(h.point, [0.0, 0.004, 0.0])) < 1e-18, "{h:?}");
         assert_eq!(one([0.005, 0.002, 1e-3]), None);
         assert_eq!(one([0.01 + 7e-4, 0.002, 8e-4]), None);
+    }
+
+    /// Hits of sphere radius `r` at `c` with box `b`, as (feature, point, normal, overlap).
+    fn box_hits(b: &BoxInside, c: Vec3, r: f64) -> Vec<(u32, Vec3, Vec3, f64)> {
+        let mut out = Vec::new();
+        b.hits(c, r, &mut out);
+        out.iter().map(|h| (h.feature, h.point, h.normal, h.overlap)).collect()
+    }
+
+    #[test]
+    fn a_box_side_ends_at_the_box_edges() {
+        let r = 1e-3;
+        let open_top = BoxInside { lo: ZERO, hi: [0.02, 0.01, 0.03], open: [false, false, false, false, false, true] };
+        // Within the span: the face along its axis, as a plane (a centre behind it caught too).
+        assert_eq!(box_hits(&open_top, [4e-4, 0.005, 0.015], r), vec![(0, [0.0, 0.005, 0.015], [1.0, 0.0, 0.0], r - 4e-4)]);
+        assert_eq!(box_hits(&open_top, [-4e-4, 0.005, 0.015], r), vec![(0, [0.0, 0.005, 0.015], [1.0, 0.0, 0.0], r + 4e-4)]);
+        let corner = box_hits(&open_top, [4e-4, 3e-4, 0.015], r);
+        assert_eq!(corner.iter().map(|h| (h.0, h.3)).collect::<Vec<_>>(), vec![(0, r - 4e-4), (2, r - 3e-4)]);
+        // 0.6 mm over the open top, 0.4 mm from the -x side: its rim, 0.721 mm away.
+        let dist = (4e-4f64 * 4e-4 + 6e-4 * 6e-4).sqrt();
+        let rim = box_hits(&open_top, [4e-4, 0.005, 0.0306], r);
+        assert_eq!(rim.len(), 1);
+        let (feature, point, normal, overlap) = rim[0];
+        assert_eq!((feature, point), (0, [0.0, 0.005, 0.03]));
+        assert!((normal[0] - 4e-4 / dist).abs() < 1e-12 && normal[1] == 0.0 && (normal[2] - 6e-4 / dist).abs() < 1e-12, "{normal:?}");
+        assert!((overlap - (r - dist)).abs() < 1e-15, "{overlap}");
+        // Farther over the top than r, or outside the box behind the side: nothing.
+        assert!(box_hits(&open_top, [4e-4, 0.005, 0.0312], r).is_empty());
+        assert!(box_hits(&open_top, [-4e-4, 0.005, 0.0306], r).is_empty());
+        // Boxes stacked as the repose test's: an upper one open at both ends over a longer
+        // lower one. A sphere in the lower box under the upper box's -x side touches neither
+        // (the side reaching down would hold it 1.4 mm deep); one at the shared y = 0 side,
+        // the lower box's side only.
+        let upper = BoxInside { lo: [0.0, 0.0, 0.03], hi: [0.02, 0.01, 0.06], open: [false, false, false, false, true, true] };
+        let lower = BoxInside { lo: [-0.01, 0.0, 0.0], hi: [0.02, 0.01, 0.03], ..open_top };
+        assert!(box_hits(&upper, [-4e-4, 0.005, 0.015], r).is_empty() && box_hits(&lower, [-4e-4, 0.005, 0.015], r).is_empty());
+        assert!(box_hits(&upper, [0.01, 4e-4, 0.015], r).is_empty());
+        assert_eq!(box_hits(&lower, [0.01, 4e-4, 0.015], r), vec![(2, [0.01, 0.0, 0.015], [0.0, 1.0, 0.0], r - 4e-4)]);
     }
 
     #[test]
