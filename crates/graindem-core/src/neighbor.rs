@@ -224,6 +224,107 @@ impl NeighborList {
     }
 }
 
+impl NeighborList {
+    /// The list with the reference positions of the spheres `moved` (ascending) moved to
+    /// theirs in `pos`, the others' kept: each pair of a moved sphere is tested anew, the other
+    /// pairs stay with their histories. The list is then the one a build at the reference
+    /// positions gives (tested), so it holds every pair in contact while each sphere is within
+    /// skin/2 of its own reference. A build searches around every sphere; this searches around
+    /// the moved ones and passes over the list once, in place (no second list at its peak).
+    pub fn update(&mut self, pos: &[Vec3], radius: &[f64], body: &[u32], skin: f64, moved: &[u32]) {
+        let n = pos.len();
+        let mut is_moved = vec![false; n];
+        for &k in moved {
+            self.ref_pos[k as usize] = pos[k as usize];
+            is_moved[k as usize] = true;
+        }
+        // The moved spheres' pairs, each once (a pair of two moved spheres from its lower one),
+        // in list order, with the history each had in the list.
+        let grid = CellGrid::new(&self.ref_pos, radius, skin);
+        let mut found: Vec<(u32, u32)> = Vec::new();
+        let refs = &self.ref_pos;
+        for &m in moved {
+            let m = m as usize;
+            let (pm, rm) = (refs[m], radius[m]);
+            grid.for_each_near(pm, |j| {
+                let j = j as usize;
+                if j != m && body[j] != body[m] && (!is_moved[j] || j > m) {
+                    let cut = rm + radius[j] + skin;
+                    if norm2(sub(refs[j], pm)) < cut * cut {
+                        found.push((m.min(j) as u32, m.max(j) as u32));
+                    }
+                }
+            });
+        }
+        drop(grid);
+        found.sort_unstable();
+        let carried: Vec<(PairHistory, Vec3)> = found
+            .iter()
+            .map(|&(a, b)| {
+                let row = self.start[a as usize] as usize..self.start[a as usize + 1] as usize;
+                self.partner[row.clone()].binary_search(&b).map_or((PairHistory::default(), ZERO), |k| {
+                    (self.history[row.start + k], self.rolling.get(row.start + k).copied().unwrap_or(ZERO))
+                })
+            })
+            .collect();
+        // The kept entries to the front, in order; then the found ones merged in from the back.
+        let keep_rolling = self.keep_rolling;
+        let (owner, partner, history, rolling) = (&mut self.owner, &mut self.partner, &mut self.history, &mut self.rolling);
+        let mut kept = 0;
+        for k in 0..owner.len() {
+            if !is_moved[owner[k] as usize] && !is_moved[partner[k] as usize] {
+                (owner[kept], partner[kept], history[kept]) = (owner[k], partner[k], history[k]);
+                if keep_rolling {
+                    rolling[kept] = rolling[k];
+                }
+                kept += 1;
+            }
+        }
+        let len = kept + found.len();
+        for v in [&mut *owner, &mut *partner] {
+            v.truncate(kept);
+            reserve_for(v, len);
+            v.resize(len, 0);
+        }
+        history.truncate(kept);
+        reserve_for(history, len);
+        history.resize(len, PairHistory::default());
+        if keep_rolling {
+            rolling.truncate(kept);
+            reserve_for(rolling, len);
+            rolling.resize(len, ZERO);
+        }
+        let (mut k, mut f) = (kept, found.len());
+        while f > 0 {
+            let out = k + f - 1;
+            if k > 0 && (owner[k - 1], partner[k - 1]) > found[f - 1] {
+                k -= 1;
+                (owner[out], partner[out], history[out]) = (owner[k], partner[k], history[k]);
+                if keep_rolling {
+                    rolling[out] = rolling[k];
+                }
+            } else {
+                f -= 1;
+                (owner[out], partner[out], history[out]) = (found[f].0, found[f].1, carried[f].0);
+                if keep_rolling {
+                    rolling[out] = carried[f].1;
+                }
+            }
+        }
+        self.start.clear();
+        self.start.resize(n + 1, 0);
+        for &i in owner.iter() {
+            self.start[i as usize + 1] += 1;
+        }
+        for i in 0..n {
+            self.start[i + 1] += self.start[i];
+        }
+        self.reverse_made = false;
+        self.crossing_cuts.clear();
+        self.builds += 1;
+    }
+}
+
 /// Uniform grid with cells no smaller than the largest interaction range.
 pub struct CellGrid {
     lo: Vec3,
@@ -330,6 +431,52 @@ mod tests {
         assert_eq!(nl.partner, vec![1, 2, 5]);
         nl.make_crossing(&[0, 2, 4, 6]);
         assert_eq!(nl.crossing, vec![1]);
+    }
+
+    /// An update around some moved spheres gives the list a build at the new reference
+    /// positions gives, with the histories of the pairs it keeps or finds again.
+    #[test]
+    fn an_update_gives_the_list_of_a_build_at_the_references() {
+        // A lattice of spheres, pairs of them one body, with a little disorder.
+        let (r, skin) = (1.0, 0.3);
+        let mut pos: Vec<Vec3> = (0..216).map(|k| [2.1 * (k % 6) as f64 + 0.05 * (k % 7) as f64, 2.1 * ((k / 6) % 6) as f64, 2.1 * (k / 36) as f64 + 0.03 * (k % 5) as f64]).collect();
+        let radius = vec![r; pos.len()];
+        let body: Vec<u32> = (0..pos.len() as u32).map(|k| k / 2).collect();
+        for keep_rolling in [false, true] {
+            let mut nl = NeighborList::default();
+            nl.set_keep_rolling(keep_rolling);
+            nl.rebuild(&pos, &radius, &body, skin, None);
+            // Every entry a history of its own, to follow where it goes.
+            let tag = |a: u32, b: u32| PairHistory { tangential: [a as f64, b as f64, 1.0] };
+            for k in 0..nl.len() {
+                nl.history[k] = tag(nl.owner[k], nl.partner[k]);
+                if keep_rolling {
+                    nl.rolling[k] = [0.0, 0.0, (nl.owner[k] * 1000 + nl.partner[k]) as f64];
+                }
+            }
+            let before: Vec<(u32, u32)> = nl.owner.iter().zip(&nl.partner).map(|(&a, &b)| (a, b)).collect();
+            // Some spheres move by up to a radius (out of some pairs, into others), a few far.
+            let moved: Vec<u32> = vec![0, 7, 8, 40, 41, 99, 100, 150, 215];
+            let mut moved_pos = pos.clone();
+            for (n, &k) in moved.iter().enumerate() {
+                let shift = if n % 4 == 3 { 6.0 } else { 0.3 + 0.2 * n as f64 };
+                moved_pos[k as usize] = add(pos[k as usize], [shift, -0.5 * shift, 0.25 * shift]);
+            }
+            nl.update(&moved_pos, &radius, &body, skin, &moved);
+            let mut fresh = NeighborList::default();
+            fresh.rebuild(&moved_pos, &radius, &body, skin, None);
+            assert_eq!((&nl.start, &nl.owner, &nl.partner, &nl.ref_pos), (&fresh.start, &fresh.owner, &fresh.partner, &fresh.ref_pos));
+            assert!(nl.len() != before.len() || nl.partner != before.iter().map(|e| e.1).collect::<Vec<_>>(), "the update changed the list");
+            for k in 0..nl.len() {
+                let (a, b) = (nl.owner[k], nl.partner[k]);
+                let had = before.contains(&(a, b));
+                assert_eq!(nl.history[k], if had { tag(a, b) } else { PairHistory::default() }, "pair {a}-{b}");
+                if keep_rolling {
+                    assert_eq!(nl.rolling[k], if had { [0.0, 0.0, (a * 1000 + b) as f64] } else { ZERO });
+                }
+            }
+            pos.swap(0, 1); // the next round starts from another lattice
+        }
     }
 
     /// A rebuild after the spheres were reordered keeps each pair's history and rolling torque

@@ -32,6 +32,12 @@ pub const DEFAULT_RAYLEIGH_FRACTION: f64 = 0.2;
 pub const DEFAULT_RAYLEIGH_FRACTION_CLUMPS: f64 = 0.1;
 /// Rebuilds between spatial reorderings of the particle arrays.
 const REORDER_EVERY: u64 = 16;
+/// A list update moves the reference of each sphere that has used more than this share of its
+/// skin/2 (those beyond it), so the ones halfway there do not ask for the next update at once.
+const MOVED_SHARE: f64 = 0.5;
+/// A list update searches around its moved spheres only while they are at most one in this
+/// many: a build searches around every sphere, but in one parallel pass.
+const UPDATE_AT_MOST: usize = 8;
 
 #[derive(Clone, Serialize, Deserialize)]
 pub struct Simulation {
@@ -61,6 +67,13 @@ pub struct Simulation {
     #[cfg(test)]
     #[serde(skip)]
     every_wall_sphere: bool,
+    /// Tests set these to build the whole list at every update, and to keep the arrays' order.
+    #[cfg(test)]
+    #[serde(skip)]
+    whole_lists: bool,
+    #[cfg(test)]
+    #[serde(skip)]
+    keep_order: bool,
     rebuild_requested: bool,
     /// Whether `bodies.force`/`torque` hold the forces of the current state (else computed
     /// before the first kick; computing twice would advance the tangential springs twice).
@@ -110,6 +123,10 @@ impl Simulation {
             wall_near: Default::default(),
             #[cfg(test)]
             every_wall_sphere: false,
+            #[cfg(test)]
+            whole_lists: false,
+            #[cfg(test)]
+            keep_order: false,
             rebuild_requested: true,
             forces_valid: false,
             metadata: Default::default(),
@@ -499,15 +516,32 @@ impl Simulation {
         ))
     }
 
-    fn rebuild_list(&mut self) {
-        let mut map = None;
-        if self.nlist.builds % REORDER_EVERY == 0 {
-            map = Some(self.reorder_spatially());
+    /// A new neighbour list: updated around the spheres that moved when they are few (most of
+    /// a settling pile's updates are for its last rolling grains), else built anew, every
+    /// [`REORDER_EVERY`]th time with the arrays reordered. Returns whether it was built anew
+    /// (the spheres may then be in another order).
+    fn rebuild_list(&mut self) -> bool {
+        let s = &self.particles.spheres;
+        #[cfg(test)]
+        let (whole, keep_order) = (self.whole_lists, self.keep_order);
+        #[cfg(not(test))]
+        let (whole, keep_order) = (false, false);
+        let reorder = !keep_order && self.nlist.builds % REORDER_EVERY == 0;
+        if !whole && !reorder && !self.rebuild_requested && self.nlist.ref_pos.len() == s.pos.len() {
+            let lim2 = (MOVED_SHARE * 0.5 * self.skin).powi(2);
+            let moved: Vec<u32> = (0..s.pos.len() as u32).filter(|&k| norm2(sub(s.pos[k as usize], self.nlist.ref_pos[k as usize])) > lim2).collect();
+            if moved.len() * UPDATE_AT_MOST <= s.pos.len() {
+                self.nlist.update(&s.pos, &s.radius, &s.body, self.skin, &moved);
+                self.wall_near.update(&moved, &self.nlist.ref_pos, &s.radius, &self.walls, self.skin);
+                return false;
+            }
         }
+        let map = reorder.then(|| self.reorder_spatially());
         let s = &self.particles.spheres;
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, map.as_deref());
         self.wall_near = wall_contacts::near_walls(&self.nlist.ref_pos, &s.radius, &self.walls, self.skin);
         self.rebuild_requested = false;
+        true
     }
 
     /// Sort bodies by grid cell so neighbours sit close in memory; returns the sphere index map.
@@ -536,9 +570,9 @@ impl Simulation {
         let drift = kick.map(|h| sphere_view::Drift { half_kick: h, dt: self.dt });
         let (items, skin) = (self.pieces.items, self.skin);
         let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, self.gravity, &mut self.refresh_balance, self.nlist.builds);
-        if stale || self.rebuild_requested {
-            self.rebuild_list();
-            // The rebuild may have reordered the spheres, or bodies changed before it.
+        // A build may have reordered the spheres, or bodies changed before it: their views
+        // are then made anew. An update moves no sphere.
+        if (stale || self.rebuild_requested) && self.rebuild_list() {
             sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, self.gravity, &mut self.refresh_balance, self.nlist.builds);
         }
         let ctx = forces::Context {
@@ -904,6 +938,52 @@ mod tests {
         let touched = |steps: std::ops::Range<usize>| near.3[steps].iter().filter(|f| f[2] > 0.0).count();
         assert!(touched(0..1000) > 10 && touched(1000..1500) > 10, "grains hit the lid, moving and stopped");
         assert_eq!(every, near);
+    }
+
+    #[test]
+    fn list_updates_give_the_bits_of_whole_builds() {
+        // Three layers of spheres resting in a box, just touching, and three grains thrown
+        // into them from above: most list updates are then for the grains and the spheres
+        // they push. With the list updated around the moved spheres and with it built whole
+        // at every update, on one thread and on two, the same bits (the arrays kept in their
+        // order: reorders come every so many updates, and updates are more frequent).
+        let mut bed = Simulation::new([0.0, 0.0, -9.81], 3).unwrap();
+        let m = bed.add_material(Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap()).unwrap();
+        let w = bed.add_material(Material::new("steel", 7800.0, 8e10, 0.3).unwrap()).unwrap();
+        let it = Interaction::new(0.405, 0.322, 0.039, RollingModel::Cdt, 0.0).unwrap();
+        bed.set_interaction(m, m, it.clone()).unwrap();
+        bed.set_interaction(m, w, it).unwrap();
+        let (r, gap) = (1.4e-3, 2.0 * 1.4e-3 * (1.0 - 1e-4));
+        for k in 0..147 {
+            let (ix, iy, iz) = (k % 7, (k / 7) % 7, k / 49);
+            bed.add_sphere([r + gap * ix as f64, r + gap * iy as f64, r * (1.0 - 1e-4) + gap * iz as f64], r, m, ZERO, ZERO).unwrap();
+        }
+        let grain = [[-1.5e-3, 0.0, 0.0, 1.1e-3], [0.0, 0.0, 0.0, 1.4e-3], [1.5e-3, 0.0, 0.0, 1.1e-3]];
+        let props = union_mass_properties(&grain, 100).unwrap();
+        for n in 0..3 {
+            let at = [5e-3 + 4e-3 * n as f64, 6e-3 + 3e-3 * n as f64, 3.0 * gap + 2.5e-3];
+            bed.add_clump(&grain, &props, at, quat_normalize([1.0, 0.2 * n as f64, 0.3, 0.1]), m, [0.3, 0.2 - 0.2 * n as f64, -0.6], ZERO).unwrap();
+        }
+        let side = 7.0 * gap;
+        bed.add_wall(WallShape::Box(BoxInside { lo: ZERO, hi: [side, side, 0.05], open: [false; 6] }), w).unwrap();
+        bed.pieces = LoopPieces { pairs: 16, items: 16 };
+        bed.keep_order = true;
+        let run = |whole: bool, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut sim = bed.clone();
+            sim.whole_lists = whole;
+            pool.install(|| sim.run(3000, |_, _| true)).unwrap();
+            let b = &sim.particles.bodies;
+            ((b.pos.clone(), b.vel.clone(), b.ang_mom.clone(), sim.walls[0].force), sim.nlist.ref_pos.clone())
+        };
+        let (whole, whole_refs) = run(true, 1);
+        for threads in [1, 2] {
+            let (updated, refs) = run(false, threads);
+            assert_eq!(updated, whole, "{threads} threads");
+            // A whole build moves every reference: had no update been partial, the spheres
+            // would end with the same references.
+            assert!(refs != whole_refs, "the list was updated around the moved spheres");
+        }
     }
 
     #[test]

@@ -362,23 +362,22 @@ pub(crate) fn wall_loads<'a>(walls: &mut [Wall], scratch: impl IntoIterator<Item
 pub(crate) fn near_walls(pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) -> NearWalls {
     let mask: Vec<WallMask> = (0..pos.len())
         .into_par_iter()
-        .map_init(
-            || (MeshScratch::default(), Vec::<WallHit>::new()),
-            |(scratch, hits), s| {
-                let reach = radius[s] + 0.5 * skin;
-                let mut mask = 0u64;
-                for (wi, w) in walls.iter().enumerate().take(64).filter(|(_, w)| w.enabled) {
-                    hits.clear();
-                    w.hits(pos[s], reach, scratch, hits);
-                    if !hits.is_empty() {
-                        mask |= 1u64 << wi;
-                    }
-                }
-                mask
-            },
-        )
+        .map_init(|| (MeshScratch::default(), Vec::<WallHit>::new()), |(scratch, hits), s| walls_in_reach(pos[s], radius[s] + 0.5 * skin, walls, scratch, hits))
         .collect();
     NearWalls::of(mask)
+}
+
+/// The mask of the enabled walls of the first 64 within `reach` of `pos`.
+fn walls_in_reach(pos: Vec3, reach: f64, walls: &[Wall], scratch: &mut MeshScratch, hits: &mut Vec<WallHit>) -> WallMask {
+    let mut mask = 0;
+    for (wi, w) in walls.iter().enumerate().take(64).filter(|(_, w)| w.enabled) {
+        hits.clear();
+        w.hits(pos, reach, scratch, hits);
+        if !hits.is_empty() {
+            mask |= 1 << wi;
+        }
+    }
+    mask
 }
 
 impl NearWalls {
@@ -386,6 +385,18 @@ impl NearWalls {
     pub(crate) fn of(mask: Vec<WallMask>) -> Self {
         let spheres = (0..mask.len() as u32).filter(|&s| mask[s as usize] != 0).collect();
         NearWalls { mask, spheres, swept: false }
+    }
+
+    /// The masks of the spheres `moved` anew, at their list reference positions `pos` (see
+    /// [`crate::neighbor::NeighborList::update`]); the others' kept.
+    pub(crate) fn update(&mut self, moved: &[u32], pos: &[Vec3], radius: &[f64], walls: &[Wall], skin: f64) {
+        let (mut scratch, mut hits) = (MeshScratch::default(), Vec::new());
+        let mut mask = std::mem::take(&mut self.mask);
+        for &s in moved {
+            let s = s as usize;
+            mask[s] = walls_in_reach(pos[s], radius[s] + 0.5 * skin, walls, &mut scratch, &mut hits);
+        }
+        *self = NearWalls::of(mask);
     }
 }
 
