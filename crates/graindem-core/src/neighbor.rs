@@ -222,9 +222,7 @@ impl NeighborList {
         self.ref_pos.extend_from_slice(pos);
         self.builds += 1;
     }
-}
 
-impl NeighborList {
     /// The list with the reference positions of the spheres `moved` (ascending) moved to
     /// theirs in `pos`, the others' kept: each pair of a moved sphere is tested anew, the other
     /// pairs stay with their histories. The list is then the one a build at the reference

@@ -843,9 +843,9 @@ mod tests {
     use crate::part_balance::PASSES;
     use crate::shape::union_mass_properties;
 
-    /// Three-sphere grains and single spheres (body k a grain where `is_grain(k)`) falling into a
-    /// box, in parts of a few spheres.
-    fn falling_grains(is_grain: impl Fn(u32) -> bool) -> Simulation {
+    /// A simulation under gravity with wheat (material 0) and steel (1), and a three-sphere
+    /// grain with its mass properties.
+    fn wheat_and_steel() -> (Simulation, [[f64; 4]; 3], MassProperties) {
         let mut sim = Simulation::new([0.0, 0.0, -9.81], 3).unwrap();
         let m = sim.add_material(Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap()).unwrap();
         let w = sim.add_material(Material::new("steel", 7800.0, 8e10, 0.3).unwrap()).unwrap();
@@ -854,6 +854,14 @@ mod tests {
         sim.set_interaction(m, w, it).unwrap();
         let grain = [[-1.5e-3, 0.0, 0.0, 1.1e-3], [0.0, 0.0, 0.0, 1.4e-3], [1.5e-3, 0.0, 0.0, 1.1e-3]];
         let props = union_mass_properties(&grain, 100).unwrap();
+        (sim, grain, props)
+    }
+
+    /// Three-sphere grains and single spheres (body k a grain where `is_grain(k)`) falling into a
+    /// box, in parts of a few spheres.
+    fn falling_grains(is_grain: impl Fn(u32) -> bool) -> Simulation {
+        let (mut sim, grain, props) = wheat_and_steel();
+        let (m, w) = (0, 1);
         for k in 0..90u32 {
             let (ix, iy, iz) = (k % 4, (k / 4) % 4, k / 16);
             let p = [ix as f64 * 5e-3 + 3e-3, iy as f64 * 5e-3 + 3e-3, iz as f64 * 4e-3 + 3e-3];
@@ -947,19 +955,13 @@ mod tests {
         // they push. With the list updated around the moved spheres and with it built whole
         // at every update, on one thread and on two, the same bits (the arrays kept in their
         // order: reorders come every so many updates, and updates are more frequent).
-        let mut bed = Simulation::new([0.0, 0.0, -9.81], 3).unwrap();
-        let m = bed.add_material(Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap()).unwrap();
-        let w = bed.add_material(Material::new("steel", 7800.0, 8e10, 0.3).unwrap()).unwrap();
-        let it = Interaction::new(0.405, 0.322, 0.039, RollingModel::Cdt, 0.0).unwrap();
-        bed.set_interaction(m, m, it.clone()).unwrap();
-        bed.set_interaction(m, w, it).unwrap();
+        let (mut bed, grain, props) = wheat_and_steel();
+        let (m, w) = (0, 1);
         let (r, gap) = (1.4e-3, 2.0 * 1.4e-3 * (1.0 - 1e-4));
         for k in 0..147 {
             let (ix, iy, iz) = (k % 7, (k / 7) % 7, k / 49);
             bed.add_sphere([r + gap * ix as f64, r + gap * iy as f64, r * (1.0 - 1e-4) + gap * iz as f64], r, m, ZERO, ZERO).unwrap();
         }
-        let grain = [[-1.5e-3, 0.0, 0.0, 1.1e-3], [0.0, 0.0, 0.0, 1.4e-3], [1.5e-3, 0.0, 0.0, 1.1e-3]];
-        let props = union_mass_properties(&grain, 100).unwrap();
         for n in 0..3 {
             let at = [5e-3 + 4e-3 * n as f64, 6e-3 + 3e-3 * n as f64, 3.0 * gap + 2.5e-3];
             bed.add_clump(&grain, &props, at, quat_normalize([1.0, 0.2 * n as f64, 0.3, 0.1]), m, [0.3, 0.2 - 0.2 * n as f64, -0.6], ZERO).unwrap();
