@@ -111,9 +111,10 @@ pub struct BoxInside {
 impl BoxInside {
     /// A centre within the box's span on a closed face's other two axes touches the face
     /// along its axis, as a plane facing inwards does (see [`Plane::hits`]: one behind it by up
-    /// to r is caught too). A centre beyond the box on one of those axes (out through an open
-    /// face) can touch only the face's rim, its closest point; one also behind the face is
-    /// outside the box and touches nothing of it.
+    /// to r is caught too). A centre out through an open face on one of those axes can touch
+    /// only the face's rim, its closest point; one also behind the face is outside the box and
+    /// touches nothing of it. A centre out through a closed face has tunnelled: every face
+    /// still pushes it as its plane would, back into the box.
     pub fn hits(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
         // A centre inside the box is within every face's span: the faces then need no span
         // test (asked of each face in reach, it cost the bed of grains 2.3 % a step).
@@ -124,7 +125,7 @@ impl BoxInside {
         }
     }
 
-    /// [`BoxInside::hits`] of a centre outside the box: through an open face or a closed one.
+    /// [`BoxInside::hits`] of a centre outside the box, through an open face or a closed one.
     #[inline(never)]
     fn face_hits_outside(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
         self.face_hits::<true>(c, r, out);
@@ -134,7 +135,8 @@ impl BoxInside {
     /// centre is inside the box).
     #[inline(always)]
     fn face_hits<const SPAN: bool>(&self, c: Vec3, r: f64, out: &mut Vec<WallHit>) {
-        let within = |b: usize| !SPAN || (c[b] >= self.lo[b] && c[b] <= self.hi[b]);
+        // not out through an open face across axis b
+        let within = |b: usize| !SPAN || !((self.open[2 * b] && c[b] < self.lo[b]) || (self.open[2 * b + 1] && c[b] > self.hi[b]));
         for axis in 0..3 {
             for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
                 let face = 2 * axis + side;
@@ -358,6 +360,9 @@ mod tests {
         // Farther over the top than r, or outside the box behind the side: nothing.
         assert!(box_hits(&open_top, [4e-4, 0.005, 0.0312], r).is_empty());
         assert!(box_hits(&open_top, [-4e-4, 0.005, 0.0306], r).is_empty());
+        // Out through the closed corner of the floor and a side (tunnelled): both push back
+        // as their planes do.
+        assert_eq!(box_hits(&open_top, [-4e-4, 0.005, -3e-4], r), vec![(0, [0.0, 0.005, -3e-4], [1.0, 0.0, 0.0], r + 4e-4), (4, [-4e-4, 0.005, 0.0], [0.0, 0.0, 1.0], r + 3e-4)]);
         // Boxes stacked as the repose test's: an upper one open at both ends over a longer
         // lower one. A sphere in the lower box under the upper box's -x side touches neither
         // (the side reaching down would hold it 1.4 mm deep); one at the shared y = 0 side,
