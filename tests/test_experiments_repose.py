@@ -1,4 +1,6 @@
 """Two-box angle of repose at small sizes: spheres, soft so the time step is large."""
+import numpy as np
+import pandas as pd
 import pytest
 
 from graindem.experiments import run_experiment
@@ -81,12 +83,17 @@ def test_run_folder(tmp_path):
     check_mass(r, mass=4.5e-3)   # quick 0.5: half the mass
     for name in ("run.json", "result.json", "timeseries.csv", "side_view.png", "surface_profiles.csv"):
         assert (tmp_path / name).is_file()
+    # the piles' angles as they form: none before the baffle is out, the result's at the end
+    series = pd.read_csv(tmp_path / "timeseries.csv")
+    flowing = (series["phase"] == "flow").to_numpy()
+    angles = series[["angle_upper_deg", "angle_lower_deg"]].to_numpy()
+    assert flowing.any() and not flowing.all()
+    assert np.isnan(angles[~flowing]).all() and np.isfinite(angles[flowing]).all()
+    assert angles[-1].tolist() == r["angles_deg"]
 
 
 def test_fill_places_wheat_grains_without_overlaps():
     # the engine's own orientations rebuild the spheres, so this also pins the quaternion convention
-    import numpy as np
-
     import graindem as gd
     from graindem.experiments import repose
     from graindem.experiments.grains import GrainFactory
@@ -104,3 +111,16 @@ def test_fill_places_wheat_grains_without_overlaps():
     gap = np.linalg.norm(s[:, None, :3] - s[None, :, :3], axis=2) - s[:, None, 3] - s[None, :, 3]
     other = owner[:, None] != owner[None, :]
     assert len(ids) == len(factory.made) > 20 and gap[other].min() > -1e-12
+
+
+def test_line_fit_is_scipys_linregress():
+    from scipy import stats
+
+    from graindem.experiments.repose import _line_fit
+
+    rng = np.random.default_rng(3)
+    for n in (3, 7, 40):
+        x = np.sort(rng.random(n)) * 0.05
+        y = 0.4 * x + rng.normal(scale=1e-3, size=n)
+        ref = stats.linregress(x, y)
+        assert _line_fit(x, y) == pytest.approx((ref.slope, ref.intercept, ref.stderr), rel=1e-9)

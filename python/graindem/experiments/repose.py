@@ -7,7 +7,8 @@ column over the upper floor, none overlapping (`_fill`), fall and settle until t
 is below ½·M·v_rest²; the baffle then slides out along +y at the set speed and is removed once
 clear; the grains flow until the kinetic energy is below the same threshold. Two piles remain:
 the slope left in the upper box (falling to the slot) and the heap in the lower box (against its
-right wall). The default boxes hold the paper's 50 g (~500 grains at Table 7's density) ~17 mm
+right wall). The run's `timeseries.csv` has the kinetic energy at every check and, once the
+baffle is out, both piles' angles as they form. The default boxes hold the paper's 50 g (~500 grains at Table 7's density) ~17 mm
 deep over a 31 mm upper floor, so the upper pile is a wedge from the left wall to the slot.
 
 Quick runs (quick = s): s of the mass in boxes whose every dimension is scaled by s^(1/3), so the
@@ -28,7 +29,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
@@ -53,6 +53,7 @@ FIELDS = {
     "max_flow_time": Field(dimension="time", unit="s", min=1e-3, max=1e3, default=4.0),
     "min_flow_time": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.1),
     "check_interval": Field(dimension="time", unit="ms", min=1e-5, max=1.0, default=5e-3),
+    "time_step": Field(min=0.01, max=0.5, default=0.2, help="fraction of the Rayleigh time"),
 }
 _FILL_FRACTION = 0.2   # solid fraction the insertion column starts at (loose random packing ~0.6)
 _TRIES = 50            # insertion tries before the column grows by 10 %
@@ -132,10 +133,8 @@ def pile_angle(x, z, lo, hi, floor, bin_width, thickness) -> dict:
     centres = 0.5 * (edges[1:] + edges[:-1])
     height = np.full(centres.size, floor)
     idx = np.digitize(x, edges) - 1
-    for b in range(centres.size):
-        sel = idx == b
-        if sel.any():
-            height[b] = max(floor, float(z[sel].max()))
+    inside = (idx >= 0) & (idx < centres.size)
+    np.maximum.at(height, idx[inside], z[inside])
     relief = height.max() - height.min()
     if relief < 2.0 * thickness:
         use = np.ones(centres.size, dtype=bool)
@@ -144,11 +143,36 @@ def pile_angle(x, z, lo, hi, floor, bin_width, thickness) -> dict:
         use = (height >= low) & (height <= high)
         if use.sum() < 3:
             use = np.ones(centres.size, dtype=bool)
-    fit = stats.linregress(centres[use], height[use])
-    slope = 0.0 if not np.isfinite(fit.slope) else fit.slope
-    se = 0.0 if not np.isfinite(fit.stderr) else fit.stderr
+    slope, intercept, se = _line_fit(centres[use], height[use])
     return {"angle_deg": math.degrees(math.atan(abs(slope))), "stderr_deg": math.degrees(se / (1.0 + slope**2)),
-            "slope": slope, "intercept": fit.intercept, "bins_x": centres, "bins_z": height, "used": use}
+            "slope": slope, "intercept": intercept, "bins_x": centres, "bins_z": height, "used": use}
+
+
+def _line_fit(x, y) -> tuple[float, float, float]:
+    """Least-squares line through ≥ 3 points of distinct x: slope, intercept, the slope's standard
+    error (scipy's linregress, in closed form: it costs 2 ms a call, and the piles are fitted at
+    every check as they form)."""
+    dx, dy = x - x.mean(), y - y.mean()
+    sxx = float(dx @ dx)
+    slope = float(dx @ dy) / sxx
+    residual = dy - slope * dx
+    return slope, float(y.mean() - slope * x.mean()), math.sqrt(float(residual @ residual) / (x.size - 2) / sxx)
+
+
+def _piles(pos, p, floor_z, grain_length, grain_thickness):
+    """Which bodies lie in the upper and the lower box, and each box's pile (`pile_angle`)."""
+    lu, ll, s = p["upper_length"], p["lower_length"], p["opening"]
+    x, y, z = pos.T
+    inside_y = (y >= 0) & (y <= p["depth"])
+    upper = inside_y & (x >= 0) & (x <= lu) & (z >= floor_z)
+    lower = inside_y & (x >= lu - ll) & (x <= lu) & (z >= 0) & (z < floor_z)
+    base = 0.5 * grain_thickness
+    bins = 0.5 * grain_length   # about a grain's width: the finest bins that each hold a surface grain
+    piles = {
+        "upper": pile_angle(x[upper], z[upper], 0.0, lu - s, floor_z + base, bins, grain_thickness),
+        "lower": pile_angle(x[lower], z[lower], lu - ll, lu, base, bins, grain_thickness),
+    }
+    return (upper, lower), piles
 
 
 def _figure(p, x, z, r, piles, floor_z):
@@ -211,16 +235,23 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     # The engine's default with clumps is 10 % of the Rayleigh time, for clumps pressed by many
     # contacts at once (between plates); a gravity-driven pile never loads a grain like that,
     # and 20 % is stable here and twice as fast.
-    sim.dt = 0.2 * sim.rayleigh_time()
+    sim.dt = p["time_step"] * sim.rayleigh_time()
     setup_output(sim, output, folder)
 
-    series = {"time_s": [], "kinetic_energy_J": [], "phase": []}
+    series = {"time_s": [], "kinetic_energy_J": [], "phase": [], "angle_upper_deg": [], "angle_lower_deg": []}
     phase = ["settle"]
+
+    def piles_now(s_):
+        return _piles(s_.positions(), p, floor_z, grain_length, grain_thickness)
 
     def sample(s_):
         series["time_s"].append(s_.time)
         series["kinetic_energy_J"].append(s_.kinetic_energy())
         series["phase"].append(phase[0])
+        # the piles form once the baffle is out: before, the angles mean nothing
+        piles = piles_now(s_)[1] if phase[0] == "flow" else None
+        for k in ("upper", "lower"):
+            series[f"angle_{k}_deg"].append(piles[k]["angle_deg"] if piles else float("nan"))
 
     def save_series():
         if folder is not None:
@@ -245,21 +276,13 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     save_series()
 
     pos, m, r = sim.positions(), sim.masses(), sim.radii()
-    x, y, z = pos.T
-    inside_y = (y >= 0) & (y <= depth)
-    upper = inside_y & (x >= 0) & (x <= lu) & (z >= floor_z)
-    lower = inside_y & (x >= lu - ll) & (x <= lu) & (z >= 0) & (z < floor_z)
+    x, z = pos[:, 0], pos[:, 2]
+    (upper, lower), piles = piles_now(sim)
     outside = ~(upper | lower)
     fines = sim.fines_mass
     balance = float(m[upper].sum() + m[lower].sum() + m[outside].sum() + fines - created)
     if abs(balance) > 1e-9 * created:
         raise gd.SimulationError(f"repose: mass not conserved: {balance:.3e} kg of {created:.3e} kg unaccounted")
-    base = 0.5 * grain_thickness
-    bins = 0.5 * grain_length   # about a grain's width: the finest bins that each hold a surface grain
-    piles = {
-        "upper": pile_angle(x[upper], z[upper], 0.0, lu - s, floor_z + base, bins, grain_thickness),
-        "lower": pile_angle(x[lower], z[lower], lu - ll, lu, base, bins, grain_thickness),
-    }
     angles = [piles[k]["angle_deg"] for k in ("upper", "lower")]
     result = {
         "angle_deg": float(np.mean(angles)),

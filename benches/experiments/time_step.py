@@ -1,0 +1,129 @@
+"""Benchmark (not a test): what the repose test's time step costs in accuracy and buys in speed.
+
+Two parts, each with the paper's wheat (Table 7 parameters, 5-sphere grains):
+
+1. Collisions. A grain dropped on the wall plane and two grains meeting head-on, at 0.2, 1 and
+   3 m/s, in random orientations with random spins; each run at 2 % of the Rayleigh time (the
+   reference) and at the fractions compared. Error: the largest difference of the grains'
+   velocities and of their spins times the half-length, from the reference's, after the last
+   contact, over the impact speed. A clump's impact is several sphere contacts in turn, so its
+   outcome is sensitive: the error is not a restitution error but how far the whole outcome moves.
+2. `--seeds N`: the paper's repose run for seeds 0 … N−1 at each fraction, two runs at a time on
+   one thread each (the pairs of a seed side by side, so that both see the machine alike):
+   angles, steps and wall time. Granular flow is chaotic, so the piles of two time steps are
+   two samples, and only the seeds' means compare.
+
+    python benches/experiments/time_step.py [--fractions 0.2 0.3] [--seeds 0]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+CONFIG = Path(__file__).resolve().parents[2] / "examples/zhoumai22/experiments/repose.toml"
+REFERENCE = 0.02
+SPEEDS = (0.2, 1.0, 3.0)
+CASES_PER_SPEED = 6
+
+
+def collision(kind: str, v0: float, q, w, fraction: float) -> np.ndarray:
+    """Velocities and spins × half-length of the grains after a collision at `v0`."""
+    import graindem as gd
+    from graindem.experiments.config import load_config
+    from graindem.experiments.grains import GrainFactory
+    from graindem.experiments.physics import read_physics
+
+    cfg = load_config(CONFIG)
+    factory, physics = GrainFactory(cfg), read_physics(cfg)
+    grain, length = factory.next(np.random.default_rng(0)), factory.max_length()
+    sim = gd.Simulation(gravity=(0.0, 0.0, 0.0), seed=0)
+    physics.apply(sim)
+    gap = 0.2e-3
+    if kind == "wall":
+        sim.add_plane((0, 0, 0), (0, 0, 1), physics.wall)
+        starts = [((0, 0, 0.5 * length + gap), -v0)]
+    else:
+        # off-centre, so the grains also turn each other
+        starts = [((0, 0, 0), 0.5 * v0), ((0.3e-3, 0.5e-3, length + gap), -0.5 * v0)]
+    for k, (centre, vz) in enumerate(starts):
+        body = grain.add(sim, centre, physics.wheat, tuple(q[k]))
+        sim.set_body_state(body, velocity=(0, 0, vz), angular_velocity=tuple(w[k]))
+    sim.dt = fraction * sim.rayleigh_time()
+    # the approach (the gap, and a tilted grain's reach) at the closing speed, then free flight
+    sim.run(steps=int(((2 * gap + length) / v0 + 2e-3) / sim.dt))
+    return np.concatenate([sim.velocities().ravel(), sim.angular_velocities().ravel() * 0.5 * length])
+
+
+def collisions(fractions: list[float]) -> None:
+    from graindem.experiments.grains import random_orientations
+
+    rng = np.random.default_rng(1)
+    half_length = 0.5 * 6.35e-3
+    print(f"collision errors against {REFERENCE:.0%} of the Rayleigh time, {CASES_PER_SPEED} cases each: median (largest)")
+    print("case  speed   " + "  ".join(f"{f:>15.0%}" for f in fractions))
+    for kind in ("wall", "pair"):
+        for v0 in SPEEDS:
+            errors = []
+            for _ in range(CASES_PER_SPEED):
+                q = random_orientations(rng, 2)
+                w = rng.normal(size=(2, 3)) * 0.3 * v0 / half_length
+                ref = collision(kind, v0, q, w, REFERENCE)
+                errors.append([np.abs(collision(kind, v0, q, w, f) - ref).max() / v0 for f in fractions])
+            e = np.array(errors)
+            cells = "  ".join(f"{m:6.2%} ({x:6.2%})" for m, x in zip(np.median(e, 0), e.max(0)))
+            print(f"{kind:5} {v0:4.1f} m/s  {cells}")
+
+
+def repose_run(job: tuple[int, float]) -> dict:
+    import graindem as gd
+    from graindem.experiments import repose
+    from graindem.experiments.config import load_config
+
+    seed, fraction = job
+    cfg = load_config(CONFIG)
+    cfg["repose"]["time_step"] = fraction
+    cfg.pop("output", None)
+    plain = gd.Simulation.__init__
+
+    def one_thread(self, *args, **kwargs):
+        plain(self, *args, **kwargs)
+        self.threads = 1
+
+    gd.Simulation.__init__ = one_thread
+    start = time.perf_counter()
+    r = repose.run(cfg, seed=seed)
+    return {"seed": seed, "fraction": fraction, "angle_deg": r["angle_deg"], "angles_deg": r["angles_deg"],
+            "steps": round(r["simulated_time_s"] / r["time_step_s"]), "time_to_rest_s": r["time_to_rest_s"],
+            "at_rest": r["at_rest"], "wall_s": time.perf_counter() - start}
+
+
+def repose_seeds(fractions: list[float], seeds: int) -> None:
+    jobs = [(s, f) for s in range(seeds) for f in fractions]
+    with ProcessPoolExecutor(2) as pool:
+        results = []
+        for r in pool.map(repose_run, jobs):
+            print(json.dumps(r), flush=True)
+            results.append(r)
+    base = [r for r in results if r["fraction"] == fractions[0]]
+    for f in fractions:
+        rs = [r for r in results if r["fraction"] == f]
+        a = np.array([r["angle_deg"] for r in rs])
+        steps, wall = sum(r["steps"] for r in rs), sum(r["wall_s"] for r in rs)
+        ratio = wall / sum(r["wall_s"] for r in base)
+        print(f"{f:.0%} of Rayleigh: angle {a.mean():.2f} ± {a.std(ddof=1) / np.sqrt(a.size):.2f}° (seed SD "
+              f"{a.std(ddof=1):.2f}°, n = {a.size}), {steps} steps, {wall:.0f} s of runs ({ratio:.2f}× the first's)")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fractions", type=float, nargs="+", default=[0.2, 0.3], help="of the Rayleigh time")
+    ap.add_argument("--seeds", type=int, default=0, help="paper repose runs per fraction (0: collisions only)")
+    args = ap.parse_args()
+    collisions(args.fractions)
+    if args.seeds:
+        repose_seeds(args.fractions, args.seeds)
