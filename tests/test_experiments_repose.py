@@ -81,7 +81,7 @@ def test_angle_rises_with_sliding_and_rolling_friction(runs):
 def test_run_folder(tmp_path):
     r = run_experiment("repose", {**spheres(0.3, 0.1), "quick": 0.5}, seed=2, out_dir=tmp_path)
     check_mass(r, mass=4.5e-3)   # quick 0.5: half the mass
-    for name in ("run.json", "result.json", "timeseries.csv", "side_view.png", "surface_profiles.csv"):
+    for name in ("run.json", "result.json", "timeseries.csv", "side_view.png", "history.png", "surface_profiles.csv"):
         assert (tmp_path / name).is_file()
     # the piles' angles as they form: none before the baffle is out, the result's at the end
     series = pd.read_csv(tmp_path / "timeseries.csv")

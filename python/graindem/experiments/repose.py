@@ -201,6 +201,29 @@ def _figure(p, x, z, r, piles, floor_z):
     return fig
 
 
+def _history_figure(series, t_open, rest_ke):
+    """Kinetic energy against the rest threshold, and the piles' angles as they form."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(series["time_s"])
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    top.semilogy(t, series["kinetic_energy_J"], "k-", lw=1)
+    top.axhline(rest_ke, color="r", ls="--", lw=1, label="at rest below")
+    top.axvline(t_open, color="0.5", lw=1, label="baffle pulled")
+    top.set_ylabel("kinetic energy (J)")
+    top.legend(loc="upper right")
+    for k in ("upper", "lower"):
+        bottom.plot(t, series[f"angle_{k}_deg"], lw=1, label=f"{k} pile")
+    bottom.set_xlabel("time (s)")
+    bottom.set_ylabel("angle (deg)")
+    bottom.legend(loc="lower right")
+    top.set_title("angle of repose: the run's history")
+    return fig
+
+
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
     factory = GrainFactory(config)
     p = _read(config, factory.max_length())
@@ -309,6 +332,7 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     }
     if folder is not None:
         folder.write_figure("side_view.png", _figure(p, x, z, r, piles, floor_z))
+        folder.write_figure("history.png", _history_figure(series, t_open, rest_ke))
         folder.write_csv("surface_profiles.csv", {
             "pile": sum(([k] * len(pl["bins_x"]) for k, pl in piles.items()), []),
             "x_m": np.concatenate([pl["bins_x"] for pl in piles.values()]),
