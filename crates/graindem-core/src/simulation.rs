@@ -47,7 +47,7 @@ pub struct Simulation {
     pub seed: u64,
     dt: f64,
     dt_user: bool,
-    pub skin: f64,
+    skin: f64,
     /// Largest overlap allowed, as a fraction of the smaller radius, before the run stops.
     pub max_overlap_fraction: f64,
     /// Smallest pieces of the step's loops handed to another thread (a speed setting only).
@@ -337,6 +337,23 @@ impl Simulation {
         }
         self.dt = dt;
         self.dt_user = true;
+        Ok(())
+    }
+
+    /// The neighbour list's skin (m).
+    pub fn skin(&self) -> f64 {
+        self.skin
+    }
+
+    /// Set the neighbour list's skin (m; 0 picks 20 % of the largest radius at the next run).
+    /// The list is then built anew: one built with a thinner skin would miss the pairs that
+    /// spheres close in on before the thicker skin's next build.
+    pub fn set_skin(&mut self, skin: f64) -> Result<(), SimError> {
+        if !(skin >= 0.0) || !skin.is_finite() {
+            return Err(SimError::InvalidInput(format!("skin = {skin} m must be >= 0 and finite (0 picks 20 % of the largest radius)")));
+        }
+        self.skin = skin;
+        self.rebuild_requested = true;
         Ok(())
     }
 
@@ -874,6 +891,28 @@ mod tests {
         sim.add_wall(WallShape::Box(BoxInside { lo: ZERO, hi: [0.021, 0.021, 0.05], open: [false; 6] }), w).unwrap();
         sim.pieces = LoopPieces { pairs: 16, items: 16 };
         sim
+    }
+
+    #[test]
+    fn a_thicker_skin_builds_the_list_anew() {
+        // Two spheres 0.5 mm apart closing at 0.2 m/s, the list built with a 0.1 mm skin, which
+        // leaves their pair out; then a 2 mm skin, which lets each move 1 mm before the next
+        // build. Kept, the thin list would let them pass through each other.
+        let (mut sim, _, _) = wheat_and_steel();
+        sim.gravity = ZERO;
+        let r = 1e-3;
+        sim.add_sphere([0.0, 0.0, 0.0], r, 0, [0.1, 0.0, 0.0], ZERO).unwrap();
+        sim.add_sphere([2.0 * r + 0.5e-3, 0.0, 0.0], r, 0, [-0.1, 0.0, 0.0], ZERO).unwrap();
+        sim.set_skin(0.1e-3).unwrap();
+        sim.run(1, |_, _| true).unwrap();
+        assert_eq!(sim.nlist.len(), 0);
+        sim.set_skin(2e-3).unwrap();
+        // 0.25 mm each to meet, at 0.1 m/s: 2.5 ms; the contact lasts well under a millisecond
+        let steps = (5e-3 / sim.dt()) as u64;
+        sim.run(steps, |_, _| true).unwrap();
+        let v = &sim.particles.bodies.vel;
+        assert!(v[0][0] < 0.0 && v[1][0] > 0.0, "the spheres bounced: {v:?}");
+        assert!(sim.set_skin(-1e-3).is_err() && sim.set_skin(f64::NAN).is_err());
     }
 
     #[test]

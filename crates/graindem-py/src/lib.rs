@@ -325,15 +325,11 @@ impl PySimulation {
     }
     #[getter]
     fn skin(&self) -> f64 {
-        self.sim.skin
+        self.sim.skin()
     }
     #[setter]
     fn set_skin(&mut self, s: f64) -> PyResult<()> {
-        if !(s >= 0.0) || !s.is_finite() {
-            return Err(PyValueError::new_err(format!("skin = {s} m must be >= 0 (0 picks 20 % of the largest radius)")));
-        }
-        self.sim.skin = s;
-        Ok(())
+        self.sim.set_skin(s).map_err(to_py)
     }
     #[getter]
     fn max_overlap_fraction(&self) -> f64 {
