@@ -4,7 +4,7 @@
 //! also prints a hash (FNV-1a) of every body's position, spin and velocity bits at the end, and
 //! one of the walls' loads, to check that an engine change, or a thread count, leaves the
 //! results bit for bit the same. `PIECES=PAIRS,ITEMS` in the environment sets the loops'
-//! smallest pieces (`LoopPieces`).
+//! smallest pieces (`LoopPieces`), `SKIN=METRES` the neighbour list's skin.
 use std::time::Instant;
 
 fn main() {
@@ -20,6 +20,9 @@ fn main() {
         let v: Vec<usize> = p.split(',').filter_map(|x| x.parse().ok()).filter(|&x| x >= 1).collect();
         let [pairs, items] = v[..] else { panic!("PIECES = {p:?} must be two integers >= 1: PAIRS,ITEMS") };
         sim.pieces = graindem_core::parallel::LoopPieces { pairs, items };
+    }
+    if let Ok(skin) = std::env::var("SKIN") {
+        sim.set_skin(skin.parse().expect("SKIN in metres")).expect("SKIN");
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     let n = sim.particles.spheres.pos.len();
