@@ -77,6 +77,13 @@ def test_dt_above_rayleigh_is_refused_with_the_limit():
     assert sim.dt == 0.5 * tr
 
 
+@pytest.mark.parametrize("skin", [-1e-4, float("nan"), float("inf")])
+def test_bad_skin_names_the_value_and_what_is_allowed(skin):
+    sim = gd.Simulation()
+    with pytest.raises(ValueError, match=r"skin = .* m must be >= 0 and finite"):
+        sim.skin = skin
+
+
 def test_dt_set_then_smaller_sphere_added_is_refused_at_run():
     sim = new_sim()
     sim.add_sphere(center=(0, 0, 0), radius=R, material=WHEAT)
