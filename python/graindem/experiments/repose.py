@@ -258,9 +258,9 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     # The engine's default with clumps is 10 % of the Rayleigh time, for clumps pressed by many
     # contacts at once (between plates); a gravity-driven pile never loads a grain like that,
     # and 20 % (the default) is stable here and twice as fast. The angle is not converged in
-    # the step, though: the paper's run gave 31.0, 29.0 and 27.0° (seeds 0-9, SE ~1°) at 10,
-    # 20 and 30 %, a trend of -1.6 ± 0.7° per 10 % over 42 runs (p = 0.03;
-    # benches/experiments/time_step.py). Parameters calibrated at one step hold at that step.
+    # the step, though: the paper's run gave 30.9, 29.5 and 27.8° (seeds 0-15, SE ~1°) at 10,
+    # 20 and 30 %, a trend of -1.6 ± 0.6° per 10 % (p = 0.02; benches/experiments/time_step.py).
+    # Parameters calibrated at one step hold at that step.
     sim.dt = p["time_step"] * sim.rayleigh_time()
     setup_output(sim, output, folder)
 
