@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -104,7 +105,9 @@ def repose_run(job: tuple[int, float]) -> dict:
 
 def repose_seeds(fractions: list[float], seeds: int) -> None:
     jobs = [(s, f) for s in range(seeds) for f in fractions]
-    with ProcessPoolExecutor(2) as pool:
+    # spawned, not forked: the collisions ran the engine's threads in this process, and a fork
+    # of a process with threads can hang on a lock one of them held
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         results = []
         for r in pool.map(repose_run, jobs):
             print(json.dumps(r), flush=True)
@@ -113,10 +116,11 @@ def repose_seeds(fractions: list[float], seeds: int) -> None:
     for f in fractions:
         rs = [r for r in results if r["fraction"] == f]
         a = np.array([r["angle_deg"] for r in rs])
+        sd = a.std(ddof=1) if a.size > 1 else float("nan")
         steps, wall = sum(r["steps"] for r in rs), sum(r["wall_s"] for r in rs)
         ratio = wall / sum(r["wall_s"] for r in base)
-        print(f"{f:.0%} of Rayleigh: angle {a.mean():.2f} ± {a.std(ddof=1) / np.sqrt(a.size):.2f}° (seed SD "
-              f"{a.std(ddof=1):.2f}°, n = {a.size}), {steps} steps, {wall:.0f} s of runs ({ratio:.2f}× the first's)")
+        print(f"{f:.0%} of Rayleigh: angle {a.mean():.2f} ± {sd / np.sqrt(a.size):.2f}° (seed SD "
+              f"{sd:.2f}°, n = {a.size}), {steps} steps, {wall:.0f} s of runs ({ratio:.2f}× the first's)")
 
 
 if __name__ == "__main__":
