@@ -2,7 +2,10 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
 import struct
+import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -501,3 +504,35 @@ def test_ellipsoid_builder_reports_its_fit():
     # The end spheres touch the tips by construction: the length is exact up to the root finder.
     assert abs(clump.fit.length_error) < 1e-9
     assert clump.extent()[0] == pytest.approx(length, rel=1e-9)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_a_run_forked_after_the_engine_threads_started_is_refused_not_hung():
+    # A fork copies no thread: a child's run would wait for ever on the parent's engine threads.
+    def run_one():
+        sim = new_sim()
+        sim.add_plane((0, 0, 0), (0, 0, 1), WHEAT)
+        sim.add_sphere(center=(0, 0, 2 * R), radius=R, material=WHEAT)
+        sim.run(steps=10)
+
+    run_one()
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            run_one()
+            message = "ran"
+        except RuntimeError as exc:
+            message = str(exc)
+        os.write(write, message.encode())
+        os._exit(0)
+    os.close(write)
+    deadline = time.monotonic() + 30
+    while os.waitpid(pid, os.WNOHANG) == (0, 0):
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            pytest.fail("the forked child hung")
+        time.sleep(0.05)
+    message = os.read(read, 4096).decode()
+    assert "forked" in message and "'spawn'" in message, message
+    run_one()   # the parent's engine is unharmed

@@ -105,8 +105,8 @@ def repose_run(job: tuple[int, float]) -> dict:
 
 def repose_seeds(fractions: list[float], seeds: int) -> None:
     jobs = [(s, f) for s in range(seeds) for f in fractions]
-    # spawned, not forked: the collisions ran the engine's threads in this process, and a fork
-    # of a process with threads can hang on a lock one of them held
+    # spawned, not forked: the collisions started the engine's threads in this process, and a
+    # fork copies no thread (the engine refuses to run in such a child)
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         results = []
         for r in pool.map(repose_run, jobs):

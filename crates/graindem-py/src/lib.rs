@@ -2,8 +2,9 @@
 use pyo3::create_exception;
 use pyo3::exceptions::{PyIOError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyByteArray, PyDict};
+use pyo3::types::{IntoPyDict, PyByteArray, PyDict};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use graindem_core::breakage::TavaresParams;
 use graindem_core::geometry::{BoxInside, Cylinder, Plane, Rectangle, TriMesh, Velocity, WallShape};
@@ -19,6 +20,34 @@ fn to_py(e: SimError) -> PyErr {
         SimError::InvalidInput(m) => PyValueError::new_err(m),
         SimError::Unstable(m) => SimulationError::new_err(m),
         SimError::Io(m) => PyIOError::new_err(m),
+    }
+}
+
+/// Whether the engine has started threads in this process (rayon's pool or a simulation's).
+static THREADS_STARTED: AtomicBool = AtomicBool::new(false);
+/// Whether this process was forked after that: a fork copies no thread, so a run here would
+/// wait for ever on threads that do not exist.
+static FORKED_AFTER_THREADS: AtomicBool = AtomicBool::new(false);
+
+/// Called before each engine call that may use threads: refused in a child forked after the
+/// engine's threads started, else noted that they may start.
+fn engine_threads() -> PyResult<()> {
+    if FORKED_AFTER_THREADS.load(Ordering::Relaxed) {
+        return Err(PyRuntimeError::new_err(
+            "graindem: this process was forked from one whose engine had started its threads, and a fork copies no \
+             thread: the run would wait on them for ever. Start worker processes with multiprocessing's 'spawn' or \
+             'forkserver' method (multiprocessing.get_context(\"spawn\")), or fork before the first run",
+        ));
+    }
+    THREADS_STARTED.store(true, Ordering::Relaxed);
+    Ok(())
+}
+
+/// `os.register_at_fork`'s hook in the child.
+#[pyfunction]
+fn _after_fork_in_child() {
+    if THREADS_STARTED.load(Ordering::Relaxed) {
+        FORKED_AFTER_THREADS.store(true, Ordering::Relaxed);
     }
 }
 
@@ -243,6 +272,7 @@ impl PySimulation {
     /// stops between chunks.
     #[pyo3(signature = (steps, callback=None, every=1000))]
     fn run(slf: &Bound<'_, Self>, steps: u64, callback: Option<PyObject>, every: u64) -> PyResult<u64> {
+        engine_threads()?;
         let py = slf.py();
         let every = every.max(1);
         let mut done = 0u64;
@@ -421,6 +451,7 @@ impl PySimulation {
     #[pyo3(signature = (id, position=None, velocity=None, angular_velocity=None))]
     fn set_body_state(&mut self, id: u64, position: Option<[f64; 3]>, velocity: Option<[f64; 3]>, angular_velocity: Option<[f64; 3]>) -> PyResult<()> {
         let i = self.index(id)?;
+        engine_threads()?;
         self.sim.set_body_state(i, position, velocity, angular_velocity).map_err(to_py)
     }
 
@@ -441,6 +472,7 @@ impl PySimulation {
     }
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
+        engine_threads()?;
         Ok(PySimulation { sim: checkpoint::load(&path).map_err(to_py)?, pool: None, threads: 0 })
     }
 }
@@ -518,5 +550,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_stl, m)?)?;
     m.add_function(wrap_pyfunction!(mesh_check, m)?)?;
     m.add_function(wrap_pyfunction!(restitution_for_damping, m)?)?;
+    let after_fork = wrap_pyfunction!(_after_fork_in_child, m)?;
+    m.py().import("os")?.call_method("register_at_fork", (), Some(&[("after_in_child", after_fork)].into_py_dict(m.py())?))?;
     Ok(())
 }
