@@ -18,6 +18,7 @@ Two parts, each with the paper's wheat (Table 7 parameters, 5-sphere grains):
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import multiprocessing
 import time
@@ -32,16 +33,23 @@ SPEEDS = (0.2, 1.0, 3.0)
 CASES_PER_SPEED = 6
 
 
-def collision(kind: str, v0: float, q, w, fraction: float) -> np.ndarray:
-    """Velocities and spins × half-length of the grains after a collision at `v0`."""
-    import graindem as gd
+@functools.cache
+def paper_wheat():
+    """The paper config's physics, its grain and the grain's length."""
     from graindem.experiments.config import load_config
     from graindem.experiments.grains import GrainFactory
     from graindem.experiments.physics import read_physics
 
     cfg = load_config(CONFIG)
-    factory, physics = GrainFactory(cfg), read_physics(cfg)
-    grain, length = factory.next(np.random.default_rng(0)), factory.max_length()
+    factory = GrainFactory(cfg)
+    return read_physics(cfg), factory.next(np.random.default_rng(0)), factory.max_length()
+
+
+def collision(kind: str, v0: float, q, w, fraction: float) -> np.ndarray:
+    """Velocities and spins × half-length of the grains after a collision at `v0`."""
+    import graindem as gd
+
+    physics, grain, length = paper_wheat()
     sim = gd.Simulation(gravity=(0.0, 0.0, 0.0), seed=0)
     physics.apply(sim)
     gap = 0.2e-3
@@ -64,7 +72,7 @@ def collisions(fractions: list[float]) -> None:
     from graindem.experiments.grains import random_orientations
 
     rng = np.random.default_rng(1)
-    half_length = 0.5 * 6.35e-3
+    half_length = 0.5 * paper_wheat()[2]
     print(f"collision errors against {REFERENCE:.0%} of the Rayleigh time, {CASES_PER_SPEED} cases each: median (largest)")
     print("case  speed   " + "  ".join(f"{f:>15.0%}" for f in fractions))
     for kind in ("wall", "pair"):
