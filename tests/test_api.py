@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import struct
-import time
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -506,33 +506,49 @@ def test_ellipsoid_builder_reports_its_fit():
     assert clump.extent()[0] == pytest.approx(length, rel=1e-9)
 
 
-@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
-def test_a_run_forked_after_the_engine_threads_started_is_refused_not_hung():
-    # A fork copies no thread: a child's run would wait for ever on the parent's engine threads.
-    def run_one():
-        sim = new_sim()
-        sim.add_plane((0, 0, 0), (0, 0, 1), WHEAT)
-        sim.add_sphere(center=(0, 0, 2 * R), radius=R, material=WHEAT)
+# A parent that starts the engine's threads (by a run, or by a simulation's own pool), forks,
+# and runs in the child; in a fresh interpreter, so that no earlier test has started them.
+FORKED_RUN = """
+import os, signal, sys, time
+import graindem as gd
+wheat = gd.Material("wheat", density=1300.0, shear_modulus=6.484e7, poisson=0.42)
+def new():
+    sim = gd.Simulation()
+    sim.set_interaction(wheat, wheat, restitution=0.4, friction=0.3, rolling_friction=0.0)
+    sim.add_plane((0, 0, 0), (0, 0, 1), wheat)
+    sim.add_sphere(center=(0, 0, 4e-3), radius=2e-3, material=wheat)
+    return sim
+sim = new()
+if sys.argv[1] == "run":
+    sim.run(steps=10)
+else:
+    sim.threads = 2
+read, write = os.pipe()
+pid = os.fork()
+if pid == 0:
+    try:
         sim.run(steps=10)
+        message = "ran"
+    except RuntimeError as exc:
+        message = str(exc)
+    os.write(write, message.encode())
+    os._exit(0)
+os.close(write)
+deadline = time.monotonic() + 30
+while os.waitpid(pid, os.WNOHANG) == (0, 0):
+    if time.monotonic() > deadline:
+        os.kill(pid, signal.SIGKILL)
+        sys.exit("the forked child hung")
+    time.sleep(0.05)
+print(os.read(read, 4096).decode())
+sim.run(steps=10)   # the parent's engine is unharmed
+"""
 
-    run_one()
-    read, write = os.pipe()
-    pid = os.fork()
-    if pid == 0:
-        try:
-            run_one()
-            message = "ran"
-        except RuntimeError as exc:
-            message = str(exc)
-        os.write(write, message.encode())
-        os._exit(0)
-    os.close(write)
-    deadline = time.monotonic() + 30
-    while os.waitpid(pid, os.WNOHANG) == (0, 0):
-        if time.monotonic() > deadline:
-            os.kill(pid, signal.SIGKILL)
-            pytest.fail("the forked child hung")
-        time.sleep(0.05)
-    message = os.read(read, 4096).decode()
-    assert "forked" in message and "'spawn'" in message, message
-    run_one()   # the parent's engine is unharmed
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+@pytest.mark.parametrize("started_by", ["run", "threads"])
+def test_a_run_forked_after_the_engine_threads_started_is_refused_not_hung(started_by):
+    # A fork copies no thread: a child's run would wait for ever on the parent's engine threads.
+    done = subprocess.run([sys.executable, "-c", FORKED_RUN, started_by], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "forked" in done.stdout and "'spawn'" in done.stdout, done.stdout

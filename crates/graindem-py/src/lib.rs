@@ -309,6 +309,7 @@ impl PySimulation {
         if n == 0 {
             self.pool = None;
         } else {
+            engine_threads()?;
             let p = rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
             self.pool = Some(p);
         }
