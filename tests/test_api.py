@@ -87,6 +87,24 @@ def test_bad_skin_names_the_value_and_what_is_allowed(skin):
         sim.skin = skin
 
 
+def test_gravity_turned_mid_run_acts_from_the_next_step_and_is_checkpointed(tmp_path):
+    # A free sphere under velocity Verlet: exact in a constant field, and the first step after
+    # the change still half-kicks with the force computed before it, (g1 - g2)·dt/2 in all.
+    sim = gd.Simulation(gravity=(0.0, 0.0, -G), seed=1)
+    sim.add_sphere(center=(0, 0, 0), radius=R, material=WHEAT)
+    sim.run(steps=100)
+    dt, g2 = sim.dt, (3.0, 0.0, -4.0)
+    sim.gravity = g2
+    assert sim.gravity == g2
+    sim.run(steps=50)
+    expected = np.multiply((0.0, 0.0, -G), 100 * dt + 0.5 * dt) + np.multiply(g2, 50 * dt - 0.5 * dt)
+    np.testing.assert_allclose(sim.velocities()[0], expected, rtol=1e-12, atol=1e-15)
+    sim.save(tmp_path / "turned.ckpt")
+    assert gd.Simulation.load(tmp_path / "turned.ckpt").gravity == g2
+    with pytest.raises(ValueError, match=r"gravity = .*nan.* must be three finite numbers"):
+        sim.gravity = (0.0, float("nan"), -G)
+
+
 def test_dt_set_then_smaller_sphere_added_is_refused_at_run():
     sim = new_sim()
     sim.add_sphere(center=(0, 0, 0), radius=R, material=WHEAT)

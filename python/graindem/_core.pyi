@@ -149,6 +149,12 @@ class Simulation:
         """Time step, s; defaults to 0.2 x `rayleigh_time()`; a step above the Rayleigh time is refused."""
     @dt.setter
     def dt(self, dt: float) -> None: ...
+    @property
+    def gravity(self) -> tuple[float, float, float]:
+        """Gravity, m/s²; a new value acts from the next step (its first half kick
+        still uses the force computed before)."""
+    @gravity.setter
+    def gravity(self, g: _Vec3) -> None: ...
     def rayleigh_time(self) -> float:
         """Smallest Rayleigh time over all spheres, s (infinite without particles)."""
     @property

@@ -261,6 +261,16 @@ class Simulation:
         self._core.loop_pieces = (pairs, items)
 
     @property
+    def gravity(self) -> tuple[float, float, float]:
+        """Gravity (m/s²); a new value acts from the next step
+        (whose first half kick still uses the force computed before it); a tilting-table test turns it."""
+        return tuple(self._core.gravity)
+
+    @gravity.setter
+    def gravity(self, value) -> None:
+        self._core.gravity = _vec3("gravity", value)
+
+    @property
     def time(self) -> float:
         return self._core.time
 

@@ -332,6 +332,18 @@ impl PySimulation {
     }
 
     #[getter]
+    fn gravity(&self) -> [f64; 3] {
+        self.sim.gravity
+    }
+    /// A new gravity acts from the next step, whose first half kick still uses the force
+    /// computed before it (a tilting-table test turns it).
+    #[setter]
+    fn set_gravity(&mut self, g: [f64; 3]) -> PyResult<()> {
+        graindem_core::error::check_finite_vec("gravity", g).map_err(to_py)?;
+        self.sim.gravity = g;
+        Ok(())
+    }
+    #[getter]
     fn time(&self) -> f64 {
         self.sim.time
     }
