@@ -8,12 +8,19 @@ Two parts, each with the paper's wheat (Table 7 parameters, 5-sphere grains):
    velocities and of their spins times the half-length, from the reference's, after the last
    contact, over the impact speed. A clump's impact is several sphere contacts in turn, so its
    outcome is sensitive: the error is not a restitution error but how far the whole outcome moves.
-2. `--seeds N`: the paper's repose run for seeds 0 … N−1 at each fraction, two runs at a time on
+2. A sphere's impacts. The grain's largest sphere on the wall plane, no spin, at 0.2 and 1 m/s,
+   averaged over 8 starting gaps (where in a step the contact begins): head-on, the steps in
+   contact and the restitution; at 45°, with and without rolling friction, the friction impulse
+   against the reference's and the speed along the wall after the bounce.
+3. `--rested`: the paper's repose run (seed 0, 20 %) to rest, its end state then continued at
+   each fraction: for 0.5 s as it is (do the piles' angles creep?), and tilted at 20°/s about
+   y, one way and the other (gravity turned: the tilt at which each pile avalanches).
+4. `--seeds N`: the paper's repose run for seeds 0 … N−1 at each fraction, two runs at a time on
    one thread each (the pairs of a seed side by side, so that both see the machine alike):
    angles, steps and wall time. Granular flow is chaotic, so the piles of two time steps are
    two samples, and only the seeds' means compare.
 
-    python benches/experiments/time_step.py [--fractions 0.2 0.3] [--seeds 0]
+    python benches/experiments/time_step.py [--fractions 0.2 0.3] [--rested] [--seeds 0]
 """
 from __future__ import annotations
 
@@ -88,6 +95,109 @@ def collisions(fractions: list[float]) -> None:
             print(f"{kind:5} {v0:4.1f} m/s  {cells}")
 
 
+def sphere_impact(v0: float, along: float, fraction: float, gap: float, rolling: bool) -> np.ndarray:
+    """The grain's largest sphere on the wall plane at `v0` down and `along` along it, no spin:
+    steps in contact, friction impulse (N s), restitution, speed along the wall after."""
+    import graindem as gd
+
+    physics, grain, _ = paper_wheat()
+    r = float(grain.clump.spheres[:, 3].max())
+    sim = gd.Simulation(gravity=(0.0, 0.0, 0.0), seed=0)
+    physics.apply(sim)
+    if not rolling:
+        sim.set_interaction(physics.wheat, physics.wall, **{**physics.wheat_wall, "rolling_friction": 0.0})
+    wall = sim.add_plane((0, 0, 0), (0, 0, 1), physics.wall)
+    sim.add_sphere((0, 0, r + gap), r, physics.wheat, velocity=(along, 0, -v0))
+    sim.dt = fraction * sim.rayleigh_time()
+    sim.run(steps=int(gap / v0 / sim.dt) - 2)
+    steps, impulse, apart = 0, 0.0, 0
+    while apart < 3 or steps == 0:
+        sim.run(steps=1)
+        f = wall.force
+        touching = f[2] != 0.0
+        steps, apart = steps + touching, 0 if touching else apart + 1
+        impulse += f[0] * sim.dt
+    v = sim.velocities()[0]
+    return np.array([steps, impulse, v[2] / v0, v[0]])
+
+
+def sphere_impacts(fractions: list[float]) -> None:
+    gaps = np.linspace(0.2e-3, 0.5e-3, 8, endpoint=False)
+    print(f"a sphere on the wall, mean over {gaps.size} starting gaps (where in a step the contact begins); "
+          f"against {REFERENCE:.0%} of the Rayleigh time")
+    for v0 in (0.2, 1.0):
+        rows = {f: np.mean([sphere_impact(v0, 0.0, f, g, True) for g in gaps], axis=0) for f in [REFERENCE, *fractions]}
+        print(f"head-on {v0:3.1f} m/s: steps in contact, restitution  " + ";  ".join(
+            f"{f:.0%}: {x[0]:.1f}, {x[2]:.4f}" for f, x in rows.items()))
+    for rolling in (True, False):
+        for v0 in (0.2, 1.0):
+            rows = {f: np.mean([sphere_impact(v0, v0, f, g, rolling) for g in gaps], axis=0) for f in [REFERENCE, *fractions]}
+            ref = rows[REFERENCE][1]
+            print(f"45°, {'rolling friction' if rolling else 'no rolling friction'}, {v0:3.1f} m/s: friction impulse "
+                  "against the reference's, speed along the wall after  " + ";  ".join(
+                      f"{f:.0%}: {x[1] / ref - 1:+.2%}, {x[3]:.4f} m/s" for f, x in rows.items()))
+
+
+def rested(fractions: list[float]) -> None:
+    import tempfile
+
+    import graindem as gd
+    from graindem.experiments import repose
+    from graindem.experiments.config import load_config
+
+    cfg = load_config(CONFIG)
+    cfg.pop("output", None)
+    held = {}
+    plain = repose.run_until
+
+    def keep(sim, *args, **kwargs):
+        held["sim"] = sim
+        return plain(sim, *args, **kwargs)
+
+    repose.run_until = keep
+    try:
+        r = repose.run(cfg, seed=0)
+    finally:
+        repose.run_until = plain
+    p = repose._read(cfg, paper_wheat()[2])
+    grain = paper_wheat()[1]
+
+    def angles(sim):
+        piles = repose._piles(sim.positions(), p, p["lower_height"], 2 * grain.radius, 2 * grain.half_thickness)[1]
+        return piles["upper"]["angle_deg"], piles["lower"]["angle_deg"]
+
+    with tempfile.TemporaryDirectory() as tmp:
+        state = Path(tmp) / "rested.ckpt"
+        held["sim"].save(state)
+        print(f"rested pile (seed 0, 20 %): {r['angles_deg'][0]:.2f}° and {r['angles_deg'][1]:.2f}°")
+        for f in fractions:
+            sim = gd.Simulation.load(state)
+            sim.dt = f * sim.rayleigh_time()
+            start = sim.positions().copy()
+            sim.run(duration=0.5)
+            moved = np.percentile(np.linalg.norm(sim.positions() - start, axis=1), [50, 99]) * 1e6
+            after = angles(sim)
+            tilts = [tilt_to_avalanche(gd.Simulation.load(state), f, side) for side in (1.0, -1.0)]
+            print(f"{f:.0%}: after 0.5 s {after[0]:.2f}° and {after[1]:.2f}°, grains moved {moved[0]:.2f} µm "
+                  f"(median), {moved[1]:.0f} µm (99th percentile); tilted at 20°/s, the kinetic energy passes "
+                  f"½M(10 mm/s)² at {tilts[0]:.2f}° toward the slot (the upper pile steepens), {tilts[1]:.2f}° away")
+
+
+def tilt_to_avalanche(sim, fraction: float, side: float, rate: float = 20.0, speed: float = 0.01) -> float:
+    """The tilt (deg), turned at `rate` deg/s about y toward +x (side 1) or −x, at which the
+    kinetic energy first exceeds ½M·speed² (checked every ms); NaN if not by 20°."""
+    sim.dt = fraction * sim.rayleigh_time()
+    threshold = 0.5 * float(sim.masses().sum()) * speed**2
+    t0, every = sim.time, 1e-3
+    while (tilt := rate * (sim.time - t0)) <= 20.0:
+        a = np.radians(tilt) * side
+        sim.gravity = (9.81 * np.sin(a), 0.0, -9.81 * np.cos(a))
+        sim.run(duration=every)
+        if sim.kinetic_energy() > threshold:
+            return tilt
+    return float("nan")
+
+
 def repose_run(job: tuple[int, float]) -> dict:
     import graindem as gd
     from graindem.experiments import repose
@@ -134,8 +244,12 @@ def repose_seeds(fractions: list[float], seeds: int) -> None:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--fractions", type=float, nargs="+", default=[0.2, 0.3], help="of the Rayleigh time")
+    ap.add_argument("--rested", action="store_true", help="continue and tilt the paper's rested pile")
     ap.add_argument("--seeds", type=int, default=0, help="paper repose runs per fraction (0: collisions only)")
     args = ap.parse_args()
     collisions(args.fractions)
+    sphere_impacts(args.fractions)
+    if args.rested:
+        rested(args.fractions)
     if args.seeds:
         repose_seeds(args.fractions, args.seeds)
