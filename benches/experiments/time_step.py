@@ -18,9 +18,10 @@ Two parts, each with the paper's wheat (Table 7 parameters, 5-sphere grains):
 4. `--seeds N`: the paper's repose run for seeds 0 … N−1 at each fraction, two runs at a time on
    one thread each (the pairs of a seed side by side, so that both see the machine alike):
    angles, steps and wall time. Granular flow is chaotic, so the piles of two time steps are
-   two samples, and only the seeds' means compare.
+   two samples, and only the seeds' means compare. `--no-rolling-friction` sets μr = 0 for
+   both contacts, to see whether the trend goes with the rolling friction.
 
-    python benches/experiments/time_step.py [--fractions 0.2 0.3] [--rested] [--seeds 0]
+    python benches/experiments/time_step.py [--fractions 0.2 0.3] [--rested] [--seeds 0] [--no-rolling-friction]
 """
 from __future__ import annotations
 
@@ -198,15 +199,18 @@ def tilt_to_avalanche(sim, fraction: float, side: float, rate: float = 20.0, spe
     return float("nan")
 
 
-def repose_run(job: tuple[int, float]) -> dict:
+def repose_run(job: tuple[int, float, bool]) -> dict:
     import graindem as gd
     from graindem.experiments import repose
     from graindem.experiments.config import load_config
 
-    seed, fraction = job
+    seed, fraction, rolling = job
     cfg = load_config(CONFIG)
     cfg["repose"]["time_step"] = fraction
     cfg.pop("output", None)
+    if not rolling:
+        for pair in ("wheat_wheat", "wheat_wall"):
+            cfg["contact"][pair]["rolling_friction"] = 0.0
     plain = gd.Simulation.__init__
 
     def one_thread(self, *args, **kwargs):
@@ -221,8 +225,8 @@ def repose_run(job: tuple[int, float]) -> dict:
             "at_rest": r["at_rest"], "wall_s": time.perf_counter() - start}
 
 
-def repose_seeds(fractions: list[float], seeds: int) -> None:
-    jobs = [(s, f) for s in range(seeds) for f in fractions]
+def repose_seeds(fractions: list[float], seeds: int, rolling: bool) -> None:
+    jobs = [(s, f, rolling) for s in range(seeds) for f in fractions]
     # spawned, not forked: the collisions started the engine's threads in this process, and a
     # fork copies no thread (the engine refuses to run in such a child)
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
@@ -246,10 +250,11 @@ if __name__ == "__main__":
     ap.add_argument("--fractions", type=float, nargs="+", default=[0.2, 0.3], help="of the Rayleigh time")
     ap.add_argument("--rested", action="store_true", help="continue and tilt the paper's rested pile")
     ap.add_argument("--seeds", type=int, default=0, help="paper repose runs per fraction (0: collisions only)")
+    ap.add_argument("--no-rolling-friction", action="store_true", help="the repose runs without rolling friction")
     args = ap.parse_args()
     collisions(args.fractions)
     sphere_impacts(args.fractions)
     if args.rested:
         rested(args.fractions)
     if args.seeds:
-        repose_seeds(args.fractions, args.seeds)
+        repose_seeds(args.fractions, args.seeds, not args.no_rolling_friction)
