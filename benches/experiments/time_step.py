@@ -1,6 +1,6 @@
 """Benchmark (not a test): what the repose test's time step costs in accuracy and buys in speed.
 
-Two parts, each with the paper's wheat (Table 7 parameters, 5-sphere grains):
+Four parts, each with the paper's wheat (Table 7 parameters, 5-sphere grains):
 
 1. Collisions. A grain dropped on the wall plane and two grains meeting head-on, at 0.2, 1 and
    3 m/s, in random orientations with random spins; each run at 2 % of the Rayleigh time (the
@@ -148,6 +148,7 @@ def rested(fractions: list[float]) -> None:
 
     cfg = load_config(CONFIG)
     cfg.pop("output", None)
+    # repose.run does not hand back its simulation: its end state is caught at its run_until calls
     held = {}
     plain = repose.run_until
 

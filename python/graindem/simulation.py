@@ -123,7 +123,9 @@ class Simulation:
         """Contact parameters of a material pair: coefficient of restitution (what a drop test
         measures; the engine returns it exactly for an isolated impact), sliding friction,
         rolling friction and its model: "cdt" (constant torque, EDEM standard) or "epsd"
-        (Ai et al. 2011, with `rolling_damping` as fraction of critical)."""
+        (Ai et al. 2011, with `rolling_damping` as fraction of critical). The constant torque's
+        lever is each sphere's radius; EPSD's limit uses the pair's effective radius R*, so two
+        equal spheres hold half the torque under EPSD at the same μr (on a wall, the same)."""
         self._core.set_interaction(self._material_id(a), self._material_id(b), float(restitution), float(friction),
                                    float(rolling_friction), str(rolling_model), float(rolling_damping))
 
