@@ -261,8 +261,9 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     # and 20 % (the default) is stable here and twice as fast. The angle is not converged in
     # the step, though: the paper's run gave 30.9, 29.5 and 27.8° (seeds 0-15, SE ~1°) at 10,
     # 20 and 30 %, a trend of -1.6 ± 0.6° per 10 % (p = 0.02; benches/experiments/time_step.py).
-    # It seems to go with the rolling friction (without it: 27.5 and 27.1° at 10 and 30 %), whose
-    # work in impacts a coarser step resolves less. Parameters calibrated at one step hold at that step.
+    # It seems to go with the rolling friction (without it: 27.4 and 27.2° at 10 and 30 %, seeds
+    # 0-23), whose work in impacts a coarser step resolves less. Parameters calibrated at one
+    # step hold at that step.
     sim.dt = p["time_step"] * sim.rayleigh_time()
     setup_output(sim, output, folder)
 
