@@ -124,15 +124,19 @@ def sphere_impact(v0: float, along: float, fraction: float, gap: float, rolling:
 
 def sphere_impacts(fractions: list[float]) -> None:
     gaps = np.linspace(0.2e-3, 0.5e-3, 8, endpoint=False)
+
+    def over_gaps(v0: float, along: float, rolling: bool) -> dict:
+        """sphere_impact's figures at the reference and each fraction, each the mean over the gaps."""
+        return {f: np.mean([sphere_impact(v0, along, f, g, rolling) for g in gaps], axis=0) for f in [REFERENCE, *fractions]}
+
     print(f"a sphere on the wall, mean over {gaps.size} starting gaps (where in a step the contact begins); "
           f"against {REFERENCE:.0%} of the Rayleigh time")
     for v0 in (0.2, 1.0):
-        rows = {f: np.mean([sphere_impact(v0, 0.0, f, g, True) for g in gaps], axis=0) for f in [REFERENCE, *fractions]}
         print(f"head-on {v0:3.1f} m/s: steps in contact, restitution  " + ";  ".join(
-            f"{f:.0%}: {x[0]:.1f}, {x[2]:.4f}" for f, x in rows.items()))
+            f"{f:.0%}: {x[0]:.1f}, {x[2]:.4f}" for f, x in over_gaps(v0, 0.0, True).items()))
     for rolling in (True, False):
         for v0 in (0.2, 1.0):
-            rows = {f: np.mean([sphere_impact(v0, v0, f, g, rolling) for g in gaps], axis=0) for f in [REFERENCE, *fractions]}
+            rows = over_gaps(v0, v0, rolling)
             ref = rows[REFERENCE][1]
             print(f"45°, {'rolling friction' if rolling else 'no rolling friction'}, {v0:3.1f} m/s: friction impulse "
                   "against the reference's, speed along the wall after  " + ";  ".join(
