@@ -3,7 +3,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import graindem as gd
 from graindem.experiments import run_experiment
+from graindem.experiments.repose import pile_angles
 
 
 def spheres(friction, rolling, seed=1, opening="15 mm"):
@@ -79,10 +81,16 @@ def test_angle_rises_with_sliding_and_rolling_friction(runs):
 
 
 def test_run_folder(tmp_path):
-    r = run_experiment("repose", {**spheres(0.3, 0.1), "quick": 0.5}, seed=2, out_dir=tmp_path)
+    config = {**spheres(0.3, 0.1), "quick": 0.5}
+    r = run_experiment("repose", config, seed=2, out_dir=tmp_path)
     check_mass(r, mass=4.5e-3)   # quick 0.5: half the mass
     for name in ("run.json", "result.json", "timeseries.csv", "side_view.png", "history.png", "surface_profiles.csv"):
         assert (tmp_path / name).is_file()
+    # the piles at rest, continued from their checkpoint: measured as the run measured them
+    end = gd.Simulation.load(tmp_path / "end_state.ckpt")
+    assert end.time == r["simulated_time_s"] and end.count == r["n_bodies_end"]
+    angles = pile_angles(end.positions(), config, r["grain_length_m"], r["grain_thickness_m"])
+    assert [angles["upper"], angles["lower"]] == r["angles_deg"]
     # the piles' angles as they form: none before the baffle is out, the result's at the end
     series = pd.read_csv(tmp_path / "timeseries.csv")
     flowing = (series["phase"] == "flow").to_numpy()

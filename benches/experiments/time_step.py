@@ -147,34 +147,21 @@ def rested(fractions: list[float]) -> None:
     import tempfile
 
     import graindem as gd
-    from graindem.experiments import repose
+    from graindem.experiments import run_experiment
     from graindem.experiments.config import load_config
+    from graindem.experiments.repose import pile_angles
 
     cfg = load_config(CONFIG)
     cfg.pop("output", None)
-    # repose.run does not hand back its simulation: its end state is caught at its run_until calls
-    held = {}
-    plain = repose.run_until
-
-    def keep(sim, *args, **kwargs):
-        held["sim"] = sim
-        return plain(sim, *args, **kwargs)
-
-    repose.run_until = keep
-    try:
-        r = repose.run(cfg, seed=0)
-    finally:
-        repose.run_until = plain
-    p = repose._read(cfg, paper_wheat()[2])
-    grain = paper_wheat()[1]
-
-    def angles(sim):
-        piles = repose._piles(sim.positions(), p, p["lower_height"], 2 * grain.radius, 2 * grain.half_thickness)[1]
-        return piles["upper"]["angle_deg"], piles["lower"]["angle_deg"]
 
     with tempfile.TemporaryDirectory() as tmp:
-        state = Path(tmp) / "rested.ckpt"
-        held["sim"].save(state)
+        r = run_experiment("repose", cfg, seed=0, out_dir=tmp)
+        state = Path(tmp) / "end_state.ckpt"
+
+        def angles(sim):
+            a = pile_angles(sim.positions(), cfg, r["grain_length_m"], r["grain_thickness_m"])
+            return a["upper"], a["lower"]
+
         print(f"rested pile (seed 0, 20 %): {r['angles_deg'][0]:.2f}° and {r['angles_deg'][1]:.2f}°")
         for f in fractions:
             sim = gd.Simulation.load(state)

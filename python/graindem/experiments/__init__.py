@@ -21,7 +21,8 @@ def run_experiment(kind: str, config, seed: int = 0, out_dir=None, progress: boo
         of a TOML file. The key "quick" (true, or a scale in (0, 1]) makes a small fast run.
     seed: any integer; it sets the packing, orientations and sampled fracture energies.
     out_dir: if given, a run folder is written there (parameters used, seed, graindem version,
-        input hash, result.json, CSV time series, VTU/PVD, PNG figures); an interrupted run
+        input hash, result.json, CSV time series, VTU/PVD, PNG figures; for repose the piles'
+        end state, end_state.ckpt); an interrupted run
         leaves the folder marked incomplete.
     progress: show a bar on a terminal, periodic lines in a log.
 

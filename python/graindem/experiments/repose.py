@@ -8,7 +8,8 @@ is below ½·M·v_rest²; the baffle then slides out along +y at the set speed a
 clear; the grains flow until the kinetic energy is below the same threshold. Two piles remain:
 the slope left in the upper box (falling to the slot) and the heap in the lower box (against its
 right wall). The run's `timeseries.csv` has the kinetic energy at every check and, once the
-baffle is out, both piles' angles as they form. The default boxes hold the paper's 50 g (~500
+baffle is out, both piles' angles as they form; `end_state.ckpt` holds the piles at rest, to
+continue (`gd.Simulation.load`) and measure again with `pile_angles`. The default boxes hold the paper's 50 g (~500
 grains at Table 7's density) ~17 mm deep over a 31 mm upper floor, so the upper pile is a wedge
 from the left wall to the slot.
 
@@ -37,7 +38,7 @@ from graindem.experiments.grains import GrainFactory, random_orientations
 from graindem.experiments.physics import SECTIONS, read_physics
 from graindem.experiments.running import read_output, run_until, setup_output
 
-__all__ = ["FIELDS", "run", "pile_angle"]
+__all__ = ["FIELDS", "run", "pile_angle", "pile_angles"]
 
 FIELDS = {
     "mass": Field(dimension="mass", unit="g", min=1e-5, max=10.0, min_exclusive=True, default=0.05),
@@ -174,6 +175,16 @@ def _piles(pos, p, floor_z, grain_length, grain_thickness):
         "lower": pile_angle(x[lower], z[lower], lu - ll, lu, base, bins, grain_thickness),
     }
     return (upper, lower), piles
+
+
+def pile_angles(positions, config: dict, grain_length: float, grain_thickness: float) -> dict:
+    """The upper and the lower pile's angles (deg) of bodies at `positions` (N × 3, m) in the
+    boxes of `config`, measured as `run` measures them; `grain_length` and `grain_thickness` are
+    its result's `grain_length_m` and `grain_thickness_m`. For a pile `run` left (a run folder's
+    `end_state.ckpt`) and then continued: left to creep, tilted, shaken."""
+    p = _read(config, GrainFactory(config).max_length())
+    piles = _piles(np.asarray(positions), p, p["lower_height"], grain_length, grain_thickness)[1]
+    return {k: piles[k]["angle_deg"] for k in ("upper", "lower")}
 
 
 def _figure(p, x, z, r, piles, floor_z):
@@ -333,10 +344,13 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
         "simulated_time_s": float(sim.time),
         "time_step_s": float(sim.dt),
         "quick_scale": p["quick_scale"],
+        "grain_length_m": grain_length,
+        "grain_thickness_m": grain_thickness,
         "seed": int(seed),
         "grain_fit": factory.fit_summary(),
     }
     if folder is not None:
+        folder.write_checkpoint("end_state.ckpt", sim)
         folder.write_figure("side_view.png", _figure(p, x, z, r, piles, floor_z))
         folder.write_figure("history.png", _history_figure(series, t_open, rest_ke))
         folder.write_csv("surface_profiles.csv", {

@@ -92,6 +92,10 @@ class RunFolder:
         atomic_write(self.file(name), lambda fh: fig.savefig(fh, format="png", dpi=120, bbox_inches="tight"), mode="wb")
         plt.close(fig)
 
+    def write_checkpoint(self, name: str, sim) -> None:
+        """The simulation's state (written atomically), to continue with gd.Simulation.load."""
+        sim.save(self.file(name))
+
     def vtk_dir(self) -> Path:
         d = self.file("vtk")
         d.mkdir(exist_ok=True)
