@@ -269,12 +269,9 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
     baffle = sim.add_rectangle((lu - s - margin, 0.0, floor_z), (s + 2 * margin, 0.0, 0.0), (0.0, depth, 0.0), wall)
     # The engine's default with clumps is 10 % of the Rayleigh time, for clumps pressed by many
     # contacts at once (between plates); a gravity-driven pile never loads a grain like that,
-    # and 20 % (the default) is stable here and twice as fast. The angle is not converged in
-    # the step, though: the paper's run gave 30.9, 29.5 and 27.8° (seeds 0-15, SE ~1°) at 10,
-    # 20 and 30 %, a trend of -1.6 ± 0.6° per 10 % (p = 0.02; benches/experiments/time_step.py).
-    # It seems to go with the rolling friction (without it: 27.4 and 27.2° at 10 and 30 %, seeds
-    # 0-23), whose work in impacts a coarser step resolves less. Parameters calibrated at one
-    # step hold at that step.
+    # and 20 % (the default) is stable here and twice as fast. Over seeds 0-23 the paper's run
+    # gave 28.9, 30.7, 29.7 and 28.3° (SE 0.6-0.9°) at 5, 10, 20 and 30 %: no trend (p = 0.26),
+    # 20 % within 0.8 ± 1.0° of 5 % (benches/experiments/time_step.py).
     sim.dt = p["time_step"] * sim.rayleigh_time()
     setup_output(sim, output, folder)
 
