@@ -22,8 +22,7 @@ def run_experiment(kind: str, config, seed: int = 0, out_dir=None, progress: boo
     seed: any integer; it sets the packing, orientations and sampled fracture energies.
     out_dir: if given, a run folder is written there (parameters used, seed, graindem version,
         input hash, result.json, CSV time series, VTU/PVD, PNG figures; for repose the piles'
-        end state, end_state.ckpt); an interrupted run
-        leaves the folder marked incomplete.
+        end state, end_state.ckpt); an interrupted run leaves the folder marked incomplete.
     progress: show a bar on a terminal, periodic lines in a log.
 
     Results:

@@ -9,9 +9,9 @@ clear; the grains flow until the kinetic energy is below the same threshold. Two
 the slope left in the upper box (falling to the slot) and the heap in the lower box (against its
 right wall). The run's `timeseries.csv` has the kinetic energy at every check and, once the
 baffle is out, both piles' angles as they form; `end_state.ckpt` holds the piles at rest, to
-continue (`gd.Simulation.load`) and measure again with `pile_angles`. The default boxes hold the paper's 50 g (~500
-grains at Table 7's density) ~17 mm deep over a 31 mm upper floor, so the upper pile is a wedge
-from the left wall to the slot.
+continue (`gd.Simulation.load`) and measure again with `pile_angles`. The default boxes hold
+the paper's 50 g (~500 grains at Table 7's density) ~17 mm deep over a 31 mm upper floor, so
+the upper pile is a wedge from the left wall to the slot.
 
 Quick runs (quick = s): s of the mass in boxes whose every dimension is scaled by s^(1/3), so the
 bed's height-to-length ratio and the piles' shapes are kept; the depth and the slot are kept at
