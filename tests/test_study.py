@@ -113,6 +113,12 @@ def test_the_solution_reproduces_the_target(quick_study):
     solve = record(out, "solve")["result"]
     verify = record(out, "verify")["result"]
     assert abs(solve["predicted_deg"] - solve["target_deg"]) < 1e-6
+    # the runs take the solution to 4 significant figures, so that they are the same on any machine
+    rounded = {lab: float(f"{v:.4g}") for lab, v in solve["parameters"].items()}
+    assert solve["solution_digits"] == 4 and solve["run_parameters"] == rounded
+    assert solve["wheat_wheat"] == dict(zip(("restitution", "friction", "rolling_friction"), rounded.values()))
+    # each factor moves by at most half a unit of its 4th figure: hundredths of a degree on this surface
+    assert abs(solve["run_predicted_deg"] - solve["target_deg"]) < 0.05
     assert verify["relative_error_percent"] < 1.0
     assert len(verify["replicates"]) == 2 and all(r["status"] == "done" for r in verify["replicates"])
 
@@ -185,3 +191,7 @@ def test_bad_config_names_field_and_range(quick_study, tmp_path):
     bad.write_text(path.read_text().replace("center = 3", "center = 0"))
     with pytest.raises(ValueError, match=r"\[doe\] center = 0; allowed: int in \[1, 50\]"):
         run_study_file(bad, only="doe", quick=True, out=out, runner=tiny_lab, progress=False)
+    bad.write_text(path.read_text().replace("solution_digits = 4", "solution_digits = 0"))
+    with pytest.raises(ValueError, match=r"\[doe\] solution_digits = 0; allowed: int in \[1, 15\]"):
+        run_study_file(bad, only="solve", quick=True, out=shutil.copytree(out, tmp_path / "out"), runner=tiny_lab,
+                       progress=False)

@@ -241,9 +241,16 @@ def _solve(ctx: StudyContext) -> dict:
         sol = fit.solve(reachable, confidence=confidence)
         why = (f"{exc}. The point chosen gives the nearest reachable angle, {reachable:.3f} deg, {sol.rule}; "
                "widen the design ranges to reach the target")
+    # The runs take the solution to a few significant figures, as a user would write it down: its
+    # last bits come from the optimiser and LAPACK and differ between machines, and a repose pile is
+    # chaotic in its inputs, so the exact floats would give other verification piles on another machine.
+    digits = ctx.value("doe", "solution_digits", int, 1, 15) if "solution_digits" in ctx.section("doe") else 4
+    run_at = {lab: float(f"{v:.{digits}g}") for lab, v in sol.actual.items()}
     return {"target_deg": target, "parameters": sol.actual, "coded": sol.coded, "predicted_deg": sol.predicted,
             "prediction_interval_deg": sol.prediction_interval, "confidence": confidence, "why": why,
-            "wheat_wheat": _wheat_wheat(ctx, sol.actual), "reachable_range_deg": sol.reachable_range}
+            "solution_digits": digits, "run_parameters": run_at,
+            "run_predicted_deg": fit.prediction_interval(run_at, confidence)[0],
+            "wheat_wheat": _wheat_wheat(ctx, run_at), "reachable_range_deg": sol.reachable_range}
 
 
 def _verify(ctx: StudyContext) -> dict:

@@ -162,7 +162,11 @@ def _solution(sol):
     return (table(rows, ["factor", "value", "coded"], 4)
             + _p(f"Target {fmt(sol['target_deg'])} deg; predicted {fmt(sol['predicted_deg'])} deg, "
                  f"{100 * sol['confidence']:.0f} % prediction interval [{fmt(lo)}, {fmt(hi)}] deg.")
-            + _p(f"Why this point: {sol['why']}."))
+            + _p(f"Why this point: {sol['why']}.")
+            + _p(f"The verification and compression runs take it to {sol['solution_digits']} significant figures "
+                 f"(the same piles on every machine): "
+                 + ", ".join(f"{k} = {v:g}" for k, v in sol["run_parameters"].items())
+                 + f", predicted {fmt(sol['run_predicted_deg'])} deg."))
 
 
 def _verification(v):
