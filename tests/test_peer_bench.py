@@ -1,12 +1,13 @@
-"""The peer benchmark's inputs for its instruction counts (benches/peer/liggghts_bed.py
---instructions), checked without LIGGGHTS or valgrind: the decks that settle and restore each
-scene, and graindem's counted run on a checkpoint."""
+"""The peer benchmark (benches/peer/liggghts_bed.py), checked without LIGGGHTS or valgrind: the
+decks that settle and restore each scene for the instruction counts, graindem's counted run on a
+checkpoint, and the measure of a bed that compares the two codes' beds."""
 import importlib.util
 import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import graindem as gd
@@ -49,3 +50,41 @@ def test_graindem_count_runs_a_checkpoint_and_reports_its_contacts(bench, tmp_pa
     expected = 2 * sim.contact_statistics()[0] / 64
     assert expected > 0.5
     assert float(out.stdout.split()[-1]) == expected
+
+
+def test_the_timed_deck_dumps_its_bed_after_the_windows(bench, tmp_path):
+    bench.liggghts_deck(tmp_path, "spheres", 1000, 3000, 500, 2, turns=True)
+    deck = (tmp_path / "in.bed").read_text()
+    # after the windows' loop, to full precision (overlaps are micrometres at centimetre positions)
+    assert deck.index("jump SELF window") < deck.index("write_dump all custom bed.dump id x y z radius")
+    assert '"%d %.17g %.17g %.17g %.17g"' in deck
+
+
+@pytest.mark.parametrize("scene, n, steps", [("spheres", 64, 6000), ("grains", 40, 100000)])
+def test_the_bed_measure_finds_the_engines_own_contacts(bench, scene, n, steps):
+    """bed_contacts, given graindem's spheres, counts the contacts the engine has (on grains: not
+    the overlaps of a grain's own spheres) with the same mean overlap."""
+    sim, _ = bench.graindem_scene(scene, n, 1)
+    sim.run(steps=steps)
+    centres, radii = bench.sphere_centres(scene, sim)
+    assert len(centres) == (n if scene == "spheres" else 5 * n)
+    measured = bench.bed_contacts(centres, radii, float(sim.masses().sum() * 9.81))
+    pairs, mean_overlap = sim.contact_statistics()
+    assert pairs > 10
+    assert measured["contacts_per_sphere"] == 2 * pairs / len(centres)
+    # the same overlaps, summed in another order: a few units of the last place
+    assert measured["mean_overlap"] == pytest.approx(mean_overlap, rel=1e-9)
+
+
+def test_the_floor_load_of_a_sphere_at_rest_is_its_weight(bench):
+    """One sphere come to rest on the floor: the Hertz force of its overlap carries its weight
+    (the dashpot has nothing left to add: its speed has decayed by ~e^-40)."""
+    wheat = gd.Material("wheat", bench.RHO, bench.G, bench.NU)
+    sim = gd.Simulation(gravity=(0, 0, -9.81))
+    sim.set_interaction(wheat, wheat, restitution=bench.E_REST, friction=bench.MU)
+    sim.add_plane((0, 0, 0), (0, 0, 1), wheat)
+    sim.add_sphere((0, 0, bench.R), bench.R, wheat)
+    sim.dt = bench.rayleigh_dt()
+    sim.run(duration=0.05)
+    measured = bench.bed_contacts(sim.positions(), np.full(1, bench.R), float(sim.masses()[0] * 9.81))
+    assert measured["floor_load_over_weight"] == pytest.approx(1.0, abs=1e-6)

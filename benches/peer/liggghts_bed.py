@@ -11,8 +11,12 @@ each) and take their windows in turns: each round times LIGGGHTS, graindem on on
 graindem on two, one after the other, alone on the machine. Each code's best window is its
 speed, the slowest is shown beside it, and the ratios are also given round by round (their
 median). LIGGGHTS on two MPI ranks runs on its own afterwards (a waiting rank would spin). The
-beds are compared (spheres in contact per sphere, bed height, bottom-wall load against the
-weight) so the throughputs are for the same physics.
+beds are compared, so that the throughputs are for the same physics: at the same age, each
+code's spheres (LIGGGHTS' dump, graindem's positions) go through one function that gives the
+spheres in contact per sphere, their mean overlap and the floor's load over the weight (the
+Hertz force of each sphere's overlap with it), beside the bed height. On the sphere scene each
+must agree within 5 %, else the script says which and exits with an error; the function is
+first checked against graindem's own count of its contacts.
 
 --grains N adds the multi-sphere scene: N wheat grains of 5 spheres (gd.Clump.ellipsoid of
 6.35 x 3.50 x 2.83 mm, the same sphere positions and radii given to LIGGGHTS' fix
@@ -161,6 +165,9 @@ thermo {thermo}
 run {settle}
 {timed_runs}"""
 
+# The bed after the timed windows, its spheres to full precision, for bed_contacts.
+LIGGGHTS_DUMP = 'write_dump all custom bed.dump id x y z radius modify format "%d %.17g %.17g %.17g %.17g"\n'
+
 # Windows taken in turns with graindem: each waits for its go file (asleep), then says it is done.
 LIGGGHTS_TURNS = """shell touch settled
 variable k loop {repeat}
@@ -192,6 +199,7 @@ def liggghts_deck(d: Path, scene: str, n: int, settle: int, steps: int, repeat: 
     """Write LIGGGHTS' input for the sphere lattice (n spheres) or n grains into d: settle,
     then `repeat` timed windows of `steps` steps, in turns with graindem if `turns`."""
     timed = LIGGGHTS_TURNS.format(repeat=repeat, steps=steps) if turns else f"run {steps}\n" * repeat
+    timed += LIGGGHTS_DUMP if repeat else ""
     keys = dict(material_keys(scene, n), thermo=steps, settle=settle, timed_runs=timed, n=n)
     if scene == "spheres":
         pos, w = lattice(n)
@@ -309,27 +317,31 @@ def run_graindem_child(scene: str, n: int, settle: int, steps: int, repeat: int,
             one_thread_peak = peak_rss_mb(os.getpid())   # before any window on two threads
         if k == repeat:
             # The bed as old as LIGGGHTS' at its end (settle + repeat windows): compared with it.
-            pairs, _ = sim.contact_statistics()
-            bed = {"contacts_per_sphere": 2 * pairs / spheres, "bed_height": bed_height(scene, sim),
-                   "bottom_load_over_weight": floor.force[2] / -(sim.masses().sum() * 9.81)}
+            pairs, mean_overlap = sim.contact_statistics()
+            centres, radii = sphere_centres(scene, sim)
+            np.save(folder / "graindem_bed.npy", np.column_stack([centres, radii]))
+            bed = {"contacts_per_sphere": 2 * pairs / spheres, "mean_overlap": mean_overlap,
+                   "bed_height": float(centres[:, 2].max()) + R, "weight": float(sim.masses().sum() * 9.81),
+                   "box_load_over_weight": floor.force[2] / -(sim.masses().sum() * 9.81)}
         (folder / f"done_g{k}").touch()
     print(json.dumps({"seconds": secs, "spheres": spheres, **bed, "rss_before_particles_mb": before, "rss_one_thread_mb": one_thread_peak}))
 
 
-def bed_height(scene: str, sim) -> float:
-    """Highest sphere centre + R, as LIGGGHTS' max z is reported. In the child, from only the
-    arrays it needs: sending the positions to the parent as JSON lists grew the child by ~8 MB
-    at 10 000 spheres, which its peak RSS would have charged to the engine."""
+def sphere_centres(scene: str, sim) -> tuple[np.ndarray, np.ndarray]:
+    """Every sphere's centre and radius. In the child, from only the arrays it needs (it saves
+    them to a file: sending the positions to the parent as JSON lists grew the child by ~8 MB at
+    10 000 spheres, which its peak RSS would have charged to the engine)."""
     positions = sim.positions()
     if scene == "spheres":
-        return float(positions[:, 2].max()) + R
-    orientations = sim.orientations()
-    # z of each sphere of a grain: the body's z plus the third row of its rotation matrix
-    # (q = w, x, y, z) applied to the sphere's offset
-    w, x, y, z = orientations.T
-    third_row = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
-    offsets = grain_clump().spheres[:, :3]
-    return float((positions[:, 2:3] + third_row @ offsets.T).max()) + R
+        return positions, np.full(len(positions), R)
+    w, x, y, z = sim.orientations().T
+    # each grain's rotation matrix (q = w, x, y, z) turns the clump's sphere offsets
+    rotation = np.stack([np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
+                         np.column_stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
+                         np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])], axis=1)
+    spheres = grain_clump().spheres
+    centres = positions[:, None, :] + np.einsum("nij,kj->nki", rotation, spheres[:, :3])
+    return centres.reshape(-1, 3), np.tile(spheres[:, 3], len(positions))
 
 
 class Child:
@@ -400,13 +412,52 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
         if g_out.returncode != 0:
             raise RuntimeError(f"graindem run failed: {g_out.stderr[-2000:]}")
         g = json.loads(g_out.stdout.strip().splitlines()[-1])
+        lig1 = liggghts_result(d, lig_out, lig.peak)
+        # Both beds at the same age, measured from their spheres by one function; the weight is
+        # graindem's for both (LIGGGHTS' clumps take their mass from a Monte Carlo of the same spheres).
+        g_bed, lig_bed = np.load(d / "graindem_bed.npy"), np.loadtxt(d / "bed.dump", skiprows=9)[:, 1:]
+        g["bed"] = bed_contacts(g_bed[:, :3], g_bed[:, 3], g["weight"])
+        lig1["bed"] = bed_contacts(lig_bed[:, :3], lig_bed[:, 3], g["weight"])
+        check_measure(g)
         # Round 1 gives graindem's first window to one thread: its peak then is the one-thread run's.
         g1 = {**g, "seconds": g["seconds"]["1"], "rss_mb": g["rss_one_thread_mb"]}
         g2 = {**g, "seconds": g["seconds"]["2"], "rss_mb": gd_child.peak}
-        return liggghts_result(d, lig_out, lig.peak), g1, g2
+        return lig1, g1, g2
 
 
-def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) -> None:
+# Spheres of one grain overlap by much of their radius, contacts between grains by micrometres.
+SAME_GRAIN = 0.2
+
+
+def bed_contacts(centres: np.ndarray, radii: np.ndarray, weight: float) -> dict:
+    """What a bed's spheres say of its contacts, the same way for both codes: spheres in contact
+    per sphere, their mean overlap, and the load on the floor (z = 0) over the bed's weight,
+    summed from each touching sphere's Hertz force 4/3 E* sqrt(R) d^1.5 (the bed is at rest, so
+    the dashpot adds nothing; the side walls hold the rest of the weight by friction)."""
+    from scipy.spatial import cKDTree
+
+    i, j = cKDTree(centres).query_pairs(2 * radii.max(), output_type="ndarray").T
+    overlap = radii[i] + radii[j] - np.linalg.norm(centres[i] - centres[j], axis=1)
+    overlap = overlap[(overlap > 0) & (overlap < SAME_GRAIN * np.minimum(radii[i], radii[j]))]
+    e_star = G * (1 + NU) / (1 - NU * NU)    # E / (2 (1 - nu^2)) for wheat on wheat, E = 2 G (1 + nu)
+    into_floor = np.clip(radii - centres[:, 2], 0.0, None)
+    floor = float(np.sum(4.0 / 3.0 * e_star * np.sqrt(radii) * into_floor**1.5))
+    return {"contacts_per_sphere": 2 * len(overlap) / len(radii), "mean_overlap": float(overlap.mean()) if len(overlap) else 0.0,
+            "floor_load_over_weight": floor / weight}
+
+
+def check_measure(g: dict) -> None:
+    """bed_contacts on graindem's spheres must find the engine's own contacts: else it measures
+    something else, and the comparison with LIGGGHTS' bed means nothing."""
+    ours, engine = g["bed"], (g["contacts_per_sphere"], g["mean_overlap"])
+    if abs(ours["contacts_per_sphere"] - engine[0]) * g["spheres"] > 2.5 or abs(ours["mean_overlap"] - engine[1]) > 1e-3 * engine[1]:
+        raise RuntimeError(f"the bed measure disagrees with graindem's own contacts: {ours} against "
+                           f"{engine[0]:.4f} contacts per sphere, mean overlap {engine[1]:.6e} m")
+
+
+def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) -> bool:
+    """Runs the scene and prints its table; returns whether the beds are the same (always true
+    for the grains, whose beds are only statistically the same)."""
     lig1, g1, g2 = run_in_turns(exe, scene, n, settle, steps, repeat)
     rows = [("LIGGGHTS 3.8", 1, lig1)]
     if shutil.which("mpirun"):
@@ -429,8 +480,34 @@ def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) ->
           f"{median[1]:.2f}x median ({', '.join(f'{x:.2f}' for x in per_round[1])})")
     print(f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f} (graindem's on one thread, before its first window on "
           f"two; the process's whole peak, after both, is the two-thread row's); "
-          f"graindem bottom-wall load / weight: {g1['bottom_load_over_weight']:.3f}; graindem's process before any "
-          f"particle: {g1['rss_before_particles_mb']:.0f} MB")
+          f"graindem's process before any particle: {g1['rss_before_particles_mb']:.0f} MB")
+    return same_bed(scene, lig1, g1)
+
+
+# How far the two beds may differ and still count as the same (the sphere scene: both codes start
+# from one lattice, so their beds differ only as two integrators of the same laws do).
+SAME_BED = 0.05
+
+
+def same_bed(scene: str, lig: dict, g: dict) -> bool:
+    """Prints the two beds' contacts per sphere, mean overlap, floor load and height (measured
+    from their spheres alike, see bed_contacts) and their differences; for the sphere scene,
+    whether each is within SAME_BED."""
+    rows = [("spheres in contact per sphere", "contacts_per_sphere", 1.0, ".3f"), ("mean overlap um", "mean_overlap", 1e6, ".4f"),
+            ("floor load / weight", "floor_load_over_weight", 1.0, ".4f")]
+    pairs = [(name, lig["bed"][key] * unit, g["bed"][key] * unit, fmt) for name, key, unit, fmt in rows]
+    pairs.append(("bed height mm", 1e3 * lig["bed_height"], 1e3 * g["bed_height"], ".2f"))
+    checked = scene == "spheres"
+    same = True
+    print(f"the beds at the same age, from their spheres (LIGGGHTS, graindem, difference"
+          f"{f'; the same within {100 * SAME_BED:.0f} %' if checked else '; the grain beds are filled differently: not checked'}):")
+    for name, a, b, fmt in pairs:
+        diff = b / a - 1
+        ok = abs(diff) <= SAME_BED
+        same &= ok or not checked
+        print(f"  {name:<30}{a:>12{fmt}}{b:>12{fmt}}{100 * diff:>+9.2f} %{('  same' if ok else '  DIFFERENT') if checked else ''}")
+    print(f"  graindem's box (floor and sides) carries {g['box_load_over_weight']:.4f} of the weight")
+    return same
 
 
 # A settled graindem scene restored from its checkpoint and run on one thread, for the counts:
@@ -512,9 +589,10 @@ def main() -> None:
         for scene, n, settle in scenes:
             instruction_table(exe, scene, n, settle, args.count_steps)
         return
-    for scene, n, settle in scenes:
-        table(scene, n, settle, args.steps, args.repeat, exe)
+    same = [table(scene, n, settle, args.steps, args.repeat, exe) for scene, n, settle in scenes]
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    if not all(same):
+        sys.exit("the two codes' beds differ (see above): their throughputs are not for the same physics")
 
 
 if __name__ == "__main__":
