@@ -88,3 +88,21 @@ def test_the_floor_load_of_a_sphere_at_rest_is_its_weight(bench):
     sim.run(duration=0.05)
     measured = bench.bed_contacts(sim.positions(), np.full(1, bench.R), float(sim.masses()[0] * 9.81))
     assert measured["floor_load_over_weight"] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_liggghts_waits_for_its_turns(bench, tmp_path):
+    """Each window, and the dump, waits for its go file. LIGGGHTS' shell hands system() its words
+    joined by spaces, quotes dropped: each wait, so passed to sh, must block until its file is
+    there (an inline `bash -c "while ..."` became a syntax error that returned at once)."""
+    bench.liggghts_deck(tmp_path, "spheres", 1000, 3000, 500, 2, turns=True)
+    deck = (tmp_path / "in.bed").read_text().splitlines()
+    waits = [line.split(None, 1)[1].replace('"', "") for line in deck if line.startswith("shell bash")]
+    assert [w.split()[-1] for w in waits] == ["go_$k", "go_dump"]
+    assert deck.index("shell bash wait_for.sh go_dump") == deck.index("jump SELF window") + 1
+    for wait in waits:
+        command = wait.replace("$k", "1")
+        proc = subprocess.Popen(["sh", "-c", command], cwd=tmp_path)
+        with pytest.raises(subprocess.TimeoutExpired):
+            proc.wait(timeout=0.5)    # still waiting
+        (tmp_path / command.split()[-1]).touch()
+        assert proc.wait(timeout=5) == 0

@@ -165,14 +165,19 @@ thermo {thermo}
 run {settle}
 {timed_runs}"""
 
-# The bed after the timed windows, its spheres to full precision, for bed_contacts.
+# The bed after the timed windows, its spheres to full precision, for bed_contacts. In turns, once
+# the peak memory has been read: the dump's buffers would count in it.
 LIGGGHTS_DUMP = 'write_dump all custom bed.dump id x y z radius modify format "%d %.17g %.17g %.17g %.17g"\n'
+LIGGGHTS_WAIT_DUMP = "shell bash wait_for.sh go_dump\n"
 
 # Windows taken in turns with graindem: each waits for its go file (asleep), then says it is done.
+# The wait is a script: LIGGGHTS' shell joins its words for system() and drops their quotes, so a
+# loop written inline (bash -c "while ...") is a syntax error that returns at once.
+WAIT_FOR = 'while [ ! -e "$1" ]; do sleep 0.02; done\n'
 LIGGGHTS_TURNS = """shell touch settled
 variable k loop {repeat}
 label window
-shell bash -c "while [ ! -e go_$k ]; do sleep 0.02; done"
+shell bash wait_for.sh go_$k
 run {steps}
 shell touch done_$k
 next k
@@ -199,7 +204,9 @@ def liggghts_deck(d: Path, scene: str, n: int, settle: int, steps: int, repeat: 
     """Write LIGGGHTS' input for the sphere lattice (n spheres) or n grains into d: settle,
     then `repeat` timed windows of `steps` steps, in turns with graindem if `turns`."""
     timed = LIGGGHTS_TURNS.format(repeat=repeat, steps=steps) if turns else f"run {steps}\n" * repeat
-    timed += LIGGGHTS_DUMP if repeat else ""
+    if turns:
+        (d / "wait_for.sh").write_text(WAIT_FOR)
+    timed += ((LIGGGHTS_WAIT_DUMP if turns else "") + LIGGGHTS_DUMP) if repeat else ""
     keys = dict(material_keys(scene, n), thermo=steps, settle=settle, timed_runs=timed, n=n)
     if scene == "spheres":
         pos, w = lattice(n)
@@ -408,11 +415,14 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
                     (d / "go_next").write_text(str(who))
                     (d / "go_next").rename(d / f"go_g{g_turn}")
                     wait_for(d / f"done_g{g_turn}", [lig, gd_child])
+        lig.poll()
+        lig_peak = lig.peak
+        (d / "go_dump").touch()
         lig_out, g_out = lig.finish(), gd_child.finish()
         if g_out.returncode != 0:
             raise RuntimeError(f"graindem run failed: {g_out.stderr[-2000:]}")
         g = json.loads(g_out.stdout.strip().splitlines()[-1])
-        lig1 = liggghts_result(d, lig_out, lig.peak)
+        lig1 = liggghts_result(d, lig_out, lig_peak)
         # Both beds at the same age, measured from their spheres by one function; the weight is
         # graindem's for both (LIGGGHTS' clumps take their mass from a Monte Carlo of the same spheres).
         g_bed, lig_bed = np.load(d / "graindem_bed.npy"), np.loadtxt(d / "bed.dump", skiprows=9)[:, 1:]
