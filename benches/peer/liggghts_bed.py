@@ -173,7 +173,7 @@ LIGGGHTS_WAIT_DUMP = "shell bash wait_for.sh go_dump\n"
 # Windows taken in turns with graindem: each waits for its go file (asleep), then says it is done.
 # The wait is a script: LIGGGHTS' shell joins its words for system() and drops their quotes, so a
 # loop written inline (bash -c "while ...") is a syntax error that returns at once.
-WAIT_FOR = 'while [ ! -e "$1" ]; do sleep 0.02; done\n'
+WAIT_FOR = 'while [ ! -e "$1" ]; do sleep {POLL}; done\n'
 LIGGGHTS_TURNS = """shell touch settled
 variable k loop {repeat}
 label window
@@ -205,7 +205,7 @@ def liggghts_deck(d: Path, scene: str, n: int, settle: int, steps: int, repeat: 
     then `repeat` timed windows of `steps` steps, in turns with graindem if `turns`."""
     timed = LIGGGHTS_TURNS.format(repeat=repeat, steps=steps) if turns else f"run {steps}\n" * repeat
     if turns:
-        (d / "wait_for.sh").write_text(WAIT_FOR)
+        (d / "wait_for.sh").write_text(WAIT_FOR.replace("{POLL}", str(POLL)))
     timed += ((LIGGGHTS_WAIT_DUMP if turns else "") + LIGGGHTS_DUMP) if repeat else ""
     keys = dict(material_keys(scene, n), thermo=steps, settle=settle, timed_runs=timed, n=n)
     if scene == "spheres":
@@ -314,7 +314,7 @@ def run_graindem_child(scene: str, n: int, settle: int, steps: int, repeat: int,
     for k in range(1, 2 * repeat + 1):
         go = folder / f"go_g{k}"
         while not go.exists():
-            time.sleep(0.02)
+            time.sleep(POLL)
         threads = int(go.read_text())
         sim.threads = threads
         t0 = time.perf_counter()
@@ -383,11 +383,17 @@ class Child:
         return done
 
 
+# How often the waiting processes look for their go files (s). While one code times a window the
+# others wait: on two cores each look costs the timed threads (a two-thread window of the grains
+# ran 5-10 % slower beside looks every 20 ms).
+POLL = 0.1
+
+
 def wait_for(path: Path, children: list[Child]) -> None:
     while not path.exists():
         for c in children:
             c.poll()
-        time.sleep(0.02)
+        time.sleep(POLL)
 
 
 def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: int) -> tuple[dict, dict, dict]:
