@@ -27,7 +27,8 @@ def bench():
 def test_count_decks_settle_then_restore_the_same_scene(bench, tmp_path, scene, n):
     bench.liggghts_count_decks(tmp_path, scene, n, 3000)
     settle, count = (tmp_path / "in.bed").read_text(), (tmp_path / "in.count").read_text()
-    assert settle.rstrip().endswith("run 3000\nwrite_restart settled.restart")
+    # the settled bed saved, then dumped for the comparison of the two beds
+    assert settle.rstrip().endswith("run 3000\nwrite_restart settled.restart\n" + bench.LIGGGHTS_DUMP.rstrip())
     assert "read_restart settled.restart" in count and "read_data" not in count and "create_box" not in count
     # The restored scene keeps its particles: nothing is inserted or created again.
     assert not re.search(r"insert/pack|particletemplate|create_atoms|set group", count)

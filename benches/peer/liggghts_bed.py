@@ -36,7 +36,8 @@ two counts, over the sphere-steps between them, is the code's instructions a sph
 restore, the setup and the process's start cancel out. Unlike a timing, the count does not move
 with the machine's load, so its ratio is the one to read on a shared machine (the time ratio
 follows it when both codes run their instructions about as fast; the timed windows say whether
-they do).
+they do). The settled beds are compared as in the timed runs (LIGGGHTS dumps its bed after its
+restart file).
 
     python benches/peer/liggghts_bed.py --n 10000 --settle 20000 --steps 2000
     python benches/peer/liggghts_bed.py --n --grains 500 --grain-settle 100000   # grains only
@@ -238,7 +239,7 @@ def liggghts_count_decks(d: Path, scene: str, n: int, settle: int) -> None:
     restart file; in.count restores it and runs ${N} steps."""
     liggghts_deck(d, scene, n, settle, 0, 0, turns=False)
     with open(d / "in.bed", "a") as deck:
-        deck.write("write_restart settled.restart\n")
+        deck.write("write_restart settled.restart\n" + LIGGGHTS_DUMP)
     motion = "fix integr all nve/sphere" if scene == "spheres" else "fix ms all multisphere"
     head = LIGGGHTS_HEAD.format(**material_keys(scene, n), domain="read_restart settled.restart")
     (d / "in.count").write_text(head + LIGGGHTS_COUNT.format(motion=motion))
@@ -324,14 +325,21 @@ def run_graindem_child(scene: str, n: int, settle: int, steps: int, repeat: int,
             one_thread_peak = peak_rss_mb(os.getpid())   # before any window on two threads
         if k == repeat:
             # The bed as old as LIGGGHTS' at its end (settle + repeat windows): compared with it.
-            pairs, mean_overlap = sim.contact_statistics()
-            centres, radii = sphere_centres(scene, sim)
-            np.save(folder / "graindem_bed.npy", np.column_stack([centres, radii]))
-            bed = {"contacts_per_sphere": 2 * pairs / spheres, "mean_overlap": mean_overlap,
-                   "bed_height": float(centres[:, 2].max()) + R, "weight": float(sim.masses().sum() * 9.81),
-                   "box_load_over_weight": floor.force[2] / -(sim.masses().sum() * 9.81)}
+            bed, bed_spheres = graindem_bed(scene, sim, floor)
+            np.save(folder / "graindem_bed.npy", bed_spheres)
         (folder / f"done_g{k}").touch()
     print(json.dumps({"seconds": secs, "spheres": spheres, **bed, "rss_before_particles_mb": before, "rss_one_thread_mb": one_thread_peak}))
+
+
+def graindem_bed(scene: str, sim, floor) -> tuple[dict, np.ndarray]:
+    """graindem's own figures of its bed (its contacts, height, weight and the load on its box),
+    and its spheres (centre, radius) for bed_contacts."""
+    pairs, mean_overlap = sim.contact_statistics()
+    centres, radii = sphere_centres(scene, sim)
+    weight = float(sim.masses().sum() * 9.81)
+    return ({"contacts_per_sphere": 2 * pairs / len(radii), "mean_overlap": mean_overlap,
+             "bed_height": float(centres[:, 2].max()) + R, "weight": weight, "box_load_over_weight": floor.force[2] / -weight},
+            np.column_stack([centres, radii]))
 
 
 def sphere_centres(scene: str, sim) -> tuple[np.ndarray, np.ndarray]:
@@ -429,12 +437,8 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
             raise RuntimeError(f"graindem run failed: {g_out.stderr[-2000:]}")
         g = json.loads(g_out.stdout.strip().splitlines()[-1])
         lig1 = liggghts_result(d, lig_out, lig_peak)
-        # Both beds at the same age, measured from their spheres by one function; the weight is
-        # graindem's for both (LIGGGHTS' clumps take their mass from a Monte Carlo of the same spheres).
-        g_bed, lig_bed = np.load(d / "graindem_bed.npy"), np.loadtxt(d / "bed.dump", skiprows=9)[:, 1:]
-        g["bed"] = bed_contacts(g_bed[:, :3], g_bed[:, 3], g["weight"])
-        lig1["bed"] = bed_contacts(lig_bed[:, :3], lig_bed[:, 3], g["weight"])
-        check_measure(g)
+        # Both beds at the same age, measured from their spheres by one function.
+        measure_beds(lig1, g, np.load(d / "graindem_bed.npy"), np.loadtxt(d / "bed.dump", skiprows=9)[:, 1:])
         # Round 1 gives graindem's first window to one thread: its peak then is the one-thread run's.
         g1 = {**g, "seconds": g["seconds"]["1"], "rss_mb": g["rss_one_thread_mb"]}
         g2 = {**g, "seconds": g["seconds"]["2"], "rss_mb": gd_child.peak}
@@ -462,11 +466,20 @@ def bed_contacts(centres: np.ndarray, radii: np.ndarray, weight: float) -> dict:
             "floor_load_over_weight": floor / weight}
 
 
-def check_measure(g: dict) -> None:
+def measure_beds(lig: dict, g: dict, g_spheres: np.ndarray, lig_spheres: np.ndarray) -> None:
+    """Both beds measured by bed_contacts from their spheres (rows: centre, radius), into their
+    results' "bed". The weight is graindem's for both (LIGGGHTS' clumps take their mass from a
+    Monte Carlo of the same spheres)."""
+    g["bed"] = bed_contacts(g_spheres[:, :3], g_spheres[:, 3], g["weight"])
+    lig["bed"] = bed_contacts(lig_spheres[:, :3], lig_spheres[:, 3], g["weight"])
+    check_measure(g, len(g_spheres))
+
+
+def check_measure(g: dict, spheres: int) -> None:
     """bed_contacts on graindem's spheres must find the engine's own contacts: else it measures
     something else, and the comparison with LIGGGHTS' bed means nothing."""
     ours, engine = g["bed"], (g["contacts_per_sphere"], g["mean_overlap"])
-    if abs(ours["contacts_per_sphere"] - engine[0]) * g["spheres"] > 2.5 or abs(ours["mean_overlap"] - engine[1]) > 1e-3 * engine[1]:
+    if abs(ours["contacts_per_sphere"] - engine[0]) * spheres > 2.5 or abs(ours["mean_overlap"] - engine[1]) > 1e-3 * engine[1]:
         raise RuntimeError(f"the bed measure disagrees with graindem's own contacts: {ours} against "
                            f"{engine[0]:.4f} contacts per sphere, mean overlap {engine[1]:.6e} m")
 
@@ -547,20 +560,23 @@ def callgrind_count(cmd: list[str], cwd: Path) -> tuple[int, str]:
     return int(found.group(1)), out.stdout
 
 
-def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> None:
+def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> bool:
     """--instructions: both codes settle the scene at full speed (side by side, one core each)
     and save it; each is restored under callgrind and run `steps` and 3 × `steps` steps (two at a
-    time). Prints each code's instructions a sphere-step between the two and their ratio."""
+    time). Prints each code's instructions a sphere-step between the two and their ratio, and
+    the settled beds side by side; returns whether they are the same (see same_bed)."""
     spheres = n if scene == "spheres" else n * GRAIN[3]
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         liggghts_count_decks(d, scene, n, settle)
         lig = Child(liggghts_command(exe, 1), cwd=d)
-        sim, _ = graindem_scene(scene, n, 1)
+        sim, floor = graindem_scene(scene, n, 1)
         sim.run(steps=settle)
         sim.save(d / "settled.ckpt")
-        del sim
-        liggghts_result(d, lig.finish(), None)   # raises if LIGGGHTS failed
+        g, g_spheres = graindem_bed(scene, sim, floor)
+        del sim, floor
+        lig_bed = liggghts_result(d, lig.finish(), None)   # raises if LIGGGHTS failed
+        measure_beds(lig_bed, g, g_spheres, np.loadtxt(d / "bed.dump", skiprows=9)[:, 1:])
         runs = {("LIGGGHTS 3.8", k): [exe, "-in", "in.count", "-var", "N", str(k), "-log", f"log.count{k}", "-echo", "none"]
                 for k in (steps, 3 * steps)}
         runs.update({("graindem", k): [sys.executable, "-c", GRAINDEM_COUNT, str(d / "settled.ckpt"), str(k), str(spheres)]
@@ -578,6 +594,7 @@ def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> 
         print(f"{code:<22}{per[code]:>26.1f}{contacts[code]:>17.2f}")
     ratio = per["LIGGGHTS 3.8"] / per["graindem"]
     print(f"LIGGGHTS/graindem instructions: {ratio:.2f}x (3x would be {per['LIGGGHTS 3.8'] / 3:.0f} a sphere-step for graindem)")
+    return same_bed(scene, lig_bed, g)
 
 
 def main() -> None:
@@ -602,13 +619,12 @@ def main() -> None:
     scenes = [("spheres", n, args.settle) for n in args.n] + [("grains", n, args.grain_settle) for n in args.grains]
     if args.instructions:
         ensure_tool("valgrind")
-        for scene, n, settle in scenes:
-            instruction_table(exe, scene, n, settle, args.count_steps)
-        return
-    same = [table(scene, n, settle, args.steps, args.repeat, exe) for scene, n, settle in scenes]
-    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+        same = [instruction_table(exe, scene, n, settle, args.count_steps) for scene, n, settle in scenes]
+    else:
+        same = [table(scene, n, settle, args.steps, args.repeat, exe) for scene, n, settle in scenes]
+        print(f"load average {os.getloadavg()[0]:.2f} at the end")
     if not all(same):
-        sys.exit("the two codes' beds differ (see above): their throughputs are not for the same physics")
+        sys.exit("the two codes' beds differ (see above): their figures are not for the same physics")
 
 
 if __name__ == "__main__":
