@@ -64,6 +64,7 @@ from pathlib import Path
 import numpy as np
 
 import graindem as gd
+from graindem.experiments.grains import rotation_matrix
 
 R, RHO, G, NU = 2e-3, 1300.0, 6.484e7, 0.42
 E_REST, MU, MU_R, SKIN = 0.405, 0.322, 0.039, 0.4e-3
@@ -171,10 +172,15 @@ run {settle}
 LIGGGHTS_DUMP = 'write_dump all custom bed.dump id x y z radius modify format "%d %.17g %.17g %.17g %.17g"\n'
 LIGGGHTS_WAIT_DUMP = "shell bash wait_for.sh go_dump\n"
 
+# How often the waiting processes look for their go files (s). While one code times a window the
+# others wait: on two cores each look costs the timed threads (a two-thread window of the grains
+# ran 5-10 % slower beside looks every 20 ms).
+POLL = 0.1
+
 # Windows taken in turns with graindem: each waits for its go file (asleep), then says it is done.
 # The wait is a script: LIGGGHTS' shell joins its words for system() and drops their quotes, so a
 # loop written inline (bash -c "while ...") is a syntax error that returns at once.
-WAIT_FOR = 'while [ ! -e "$1" ]; do sleep {POLL}; done\n'
+WAIT_FOR = f'while [ ! -e "$1" ]; do sleep {POLL}; done\n'
 LIGGGHTS_TURNS = """shell touch settled
 variable k loop {repeat}
 label window
@@ -206,7 +212,7 @@ def liggghts_deck(d: Path, scene: str, n: int, settle: int, steps: int, repeat: 
     then `repeat` timed windows of `steps` steps, in turns with graindem if `turns`."""
     timed = LIGGGHTS_TURNS.format(repeat=repeat, steps=steps) if turns else f"run {steps}\n" * repeat
     if turns:
-        (d / "wait_for.sh").write_text(WAIT_FOR.replace("{POLL}", str(POLL)))
+        (d / "wait_for.sh").write_text(WAIT_FOR)
     timed += ((LIGGGHTS_WAIT_DUMP if turns else "") + LIGGGHTS_DUMP) if repeat else ""
     keys = dict(material_keys(scene, n), thermo=steps, settle=settle, timed_runs=timed, n=n)
     if scene == "spheres":
@@ -349,13 +355,9 @@ def sphere_centres(scene: str, sim) -> tuple[np.ndarray, np.ndarray]:
     positions = sim.positions()
     if scene == "spheres":
         return positions, np.full(len(positions), R)
-    w, x, y, z = sim.orientations().T
-    # each grain's rotation matrix (q = w, x, y, z) turns the clump's sphere offsets
-    rotation = np.stack([np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
-                         np.column_stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
-                         np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])], axis=1)
+    rotation = rotation_matrix(sim.orientations().T)   # 3 x 3 x grains: each grain's turns its clump's offsets
     spheres = grain_clump().spheres
-    centres = positions[:, None, :] + np.einsum("nij,kj->nki", rotation, spheres[:, :3])
+    centres = positions[:, None, :] + np.einsum("ijn,kj->nki", rotation, spheres[:, :3])
     return centres.reshape(-1, 3), np.tile(spheres[:, 3], len(positions))
 
 
@@ -389,12 +391,6 @@ class Child:
         self.out.close()
         self.err.close()
         return done
-
-
-# How often the waiting processes look for their go files (s). While one code times a window the
-# others wait: on two cores each look costs the timed threads (a two-thread window of the grains
-# ran 5-10 % slower beside looks every 20 ms).
-POLL = 0.1
 
 
 def wait_for(path: Path, children: list[Child]) -> None:

@@ -62,10 +62,13 @@ class StudyContext:
         base = copy.deepcopy(self.config.get(name, {}))
         return _merge(base, self.config.get("quick", {}).get(name, {})) if self.quick else base
 
-    def value(self, section: str, key: str, kind=float, low=None, high=None):
-        """A required number from the config, checked against its allowed range."""
+    def value(self, section: str, key: str, kind=float, low=None, high=None, default=None):
+        """A number from the config, checked against its allowed range; required unless it has a
+        `default`."""
         table = self.section(section)
         if key not in table:
+            if default is not None:
+                return default
             raise ValueError(f"{self.path}: [{section}] {key} is missing")
         v = table[key]
         ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (kind is float or int(v) == v)
@@ -244,7 +247,7 @@ def _solve(ctx: StudyContext) -> dict:
     # The runs take the solution to a few significant figures, as a user would write it down: its
     # last bits come from the optimiser and LAPACK and differ between machines, and a repose pile is
     # chaotic in its inputs, so the exact floats would give other verification piles on another machine.
-    digits = ctx.value("doe", "solution_digits", int, 1, 15) if "solution_digits" in ctx.section("doe") else 4
+    digits = ctx.value("doe", "solution_digits", int, 1, 15, default=4)
     run_at = {lab: float(f"{v:.{digits}g}") for lab, v in sol.actual.items()}
     return {"target_deg": target, "parameters": sol.actual, "coded": sol.coded, "predicted_deg": sol.predicted,
             "prediction_interval_deg": sol.prediction_interval, "confidence": confidence, "why": why,
