@@ -107,3 +107,13 @@ def test_liggghts_waits_for_its_turns(bench, tmp_path):
             proc.wait(timeout=0.5)    # still waiting
         (tmp_path / command.split()[-1]).touch()
         assert proc.wait(timeout=5) == 0
+
+
+def test_the_timed_child_loads_neither_pandas_nor_scipy():
+    # The child's peak memory is graindem's row of the table. The script and the grain geometry
+    # it takes from graindem.experiments read units through graindem.lab, which once loaded
+    # every lab reduction with it: pandas and SciPy, 100 MB charged to the engine.
+    probe = ("import runpy, sys; runpy.run_path(sys.argv[1], run_name='probe'); "
+             "print(sorted({m.split('.')[0] for m in sys.modules} & {'pandas', 'scipy', 'matplotlib', 'statsmodels'}))")
+    out = subprocess.run([sys.executable, "-c", probe, str(BENCH)], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
