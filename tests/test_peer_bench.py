@@ -117,3 +117,13 @@ def test_the_timed_child_loads_neither_pandas_nor_scipy():
              "print(sorted({m.split('.')[0] for m in sys.modules} & {'pandas', 'scipy', 'matplotlib', 'statsmodels'}))")
     out = subprocess.run([sys.executable, "-c", probe, str(BENCH)], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_the_table_names_the_processor(bench, tmp_path):
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 7B13\nflags\t: fpu\n\n"
+                    "processor\t: 1\nmodel name\t: AMD EPYC 7B13\n")
+    assert bench.cpu_model(info) == "AMD EPYC 7B13"
+    info.write_text("processor\t: 0\nflags\t: fpu\n")
+    assert bench.cpu_model(info) == "unknown CPU"
+    assert bench.cpu_model(tmp_path / "absent") == "unknown CPU"

@@ -113,6 +113,16 @@ def peak_rss_mb(pid: int) -> float:
     return int(re.search(r"VmHWM:\s+(\d+)", status).group(1)) / 1024.0
 
 
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The processor's model name (the ratios move with it: the same engine was 1.15-1.19x
+    LIGGGHTS on one core of an Intel machine and 1.41x on an AMD one), or "unknown CPU"."""
+    try:
+        found = re.search(r"^model name\s*:\s*(.+)$", cpuinfo.read_text(), re.MULTILINE)
+    except OSError:
+        found = None
+    return found.group(1).strip() if found else "unknown CPU"
+
+
 def ensure_tool(name: str) -> str:
     """The path of a Debian-packaged program (liggghts, valgrind), installed if absent."""
     exe = shutil.which(name)
@@ -611,7 +621,7 @@ def main() -> None:
                     help="steps before timing the grains (500 grains are at rest after 100 000; 2 000 are still falling after 30 000)")
     args = ap.parse_args()
     exe = ensure_tool("liggghts")
-    print(f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} at the start")
+    print(f"{os.cpu_count()} CPUs ({cpu_model()}); load average {os.getloadavg()[0]:.2f} at the start")
     scenes = [("spheres", n, args.settle) for n in args.n] + [("grains", n, args.grain_settle) for n in args.grains]
     if args.instructions:
         ensure_tool("valgrind")
