@@ -114,8 +114,8 @@ def peak_rss_mb(pid: int) -> float:
 
 
 def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
-    """The processor's model name (the ratios move with it: the same engine was 1.15-1.19x
-    LIGGGHTS on one core of an Intel machine and 1.41x on an AMD one), or "unknown CPU"."""
+    """The processor's model name, or "unknown CPU": the table names it because the ratios
+    move with it (the README's peer rows)."""
     try:
         found = re.search(r"^model name\s*:\s*(.+)$", cpuinfo.read_text(), re.MULTILINE)
     except OSError:
