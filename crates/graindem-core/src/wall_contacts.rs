@@ -12,7 +12,7 @@ use crate::contact::hertz_mindlin::normal_tangential;
 use crate::contact::rolling::constant_torque;
 use crate::contact::{contact_force, strain_energy, ContactForce, ContactHistory, ContactKinematics, HertzMindlin, PairParams};
 use crate::forces::Context;
-use crate::geometry::{MeshScratch, Wall, WallHit};
+use crate::geometry::{MeshScratch, Wall, WallHit, WallShape};
 use crate::lanes::{lane_of, lanes, on_avx2, vec_lanes, WIDTH};
 use crate::material::RollingModel;
 use crate::math::*;
@@ -86,11 +86,37 @@ struct WallNow {
     displaced: bool,
     /// Translational velocity at the step's time.
     velocity: Vec3,
+    /// Bounds (lower, upper) within which a whole sphere touches none of the wall: most spheres
+    /// in reach of a box touch none of its faces (a bed of grains: 640 of 1 090 a step), and
+    /// this turns them away before the wall's own search.
+    clear: Option<[Vec3; 2]>,
+}
+
+impl WallNow {
+    fn of(w: &Wall, time: f64) -> Self {
+        let displaced = w.is_displaced();
+        let clear = match &w.shape {
+            // A box's faces reach a sphere only within its radius of a closed face's plane
+            // ([`crate::geometry::BoxInside::hits`]); an open face bounds nothing.
+            WallShape::Box(b) if !displaced => Some([
+                from_fn(|a| if b.open[2 * a] { f64::NEG_INFINITY } else { b.lo[a] }),
+                from_fn(|a| if b.open[2 * a + 1] { f64::INFINITY } else { b.hi[a] }),
+            ]),
+            _ => None,
+        };
+        WallNow { displaced, velocity: w.motion.velocity_at(time), clear }
+    }
+
+    /// Whether a sphere at `c` of radius `r` surely touches none of the wall.
+    #[inline(always)]
+    fn clear_of(&self, c: Vec3, r: f64) -> bool {
+        self.clear.is_some_and(|[lo, hi]| (0..3).all(|a| c[a] - r >= lo[a] && c[a] + r <= hi[a]))
+    }
 }
 
 impl<'a> WallStep<'a> {
     pub(crate) fn new(walls: &'a [Wall], time: f64, near: &'a NearWalls) -> Self {
-        let now: Vec<WallNow> = walls.iter().map(|w| WallNow { displaced: w.is_displaced(), velocity: w.motion.velocity_at(time) }).collect();
+        let now: Vec<WallNow> = walls.iter().map(|w| WallNow::of(w, time)).collect();
         let moving = walls.iter().take(64).enumerate().filter(|(_, w)| w.enabled && w.motion.is_moving()).fold(0, |m, (wi, _)| m | 1 << wi);
         let test_all = walls.len() > 64 || moving != 0;
         let visit = (near.swept && !test_all).then_some(&near.spheres[..]);
@@ -253,6 +279,9 @@ fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, la
         return false;
     }
     let (c, r) = (v.pos, v.radius);
+    if ws.now[wi].clear_of(c, r) {
+        return false;
+    }
     let mut too_deep = false;
     hits.clear();
     w.hits_placed(c, r, ws.now[wi].displaced, mesh, hits);
@@ -526,5 +555,42 @@ mod tests {
         let (first, last) = (run(&reached), run(&behind));
         assert!(first.len() > 2 * views.len() && first.iter().any(|c| c.0 == 0) && first.iter().any(|c| c.0 == 1), "both walls reached");
         assert_eq!(first, last.iter().map(|c| (c.0 - 68, c.1, c.2, c.3, c.4, c.5)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_sphere_clear_of_a_box_finds_none_of_its_faces() {
+        // Spheres on a grid through a box open at its top and at one side, inside it, outside
+        // it and out through the open faces, of two radii: every sphere the clearance turns
+        // away finds no hit in the box's own search; of the centres inside the box, it turns
+        // away every one that finds none.
+        let open = [false, true, false, false, false, true];
+        let b = BoxInside { lo: [0.0, 0.0, 0.0], hi: [0.02, 0.03, 0.04], open };
+        let mut moved = Wall::new(WallShape::Box(b.clone()), 0);
+        let wall = Wall::new(WallShape::Box(b.clone()), 0);
+        let (still, mut scratch, mut hits) = (WallNow::of(&wall, 0.0), MeshScratch::default(), Vec::new());
+        let (mut cleared, mut inside_cleared, mut inside_none) = (0, 0, 0);
+        for i in -4..=24 {
+            for j in -4..=34 {
+                for k in -4..=44 {
+                    for r in [1e-3, 2.5e-3] {
+                        let c = [1e-3 * i as f64, 1e-3 * j as f64 + 3e-4, 1e-3 * k as f64 + 7e-4];
+                        hits.clear();
+                        wall.hits(c, r, &mut scratch, &mut hits);
+                        let inside = (0..3).all(|a| c[a] >= b.lo[a] && c[a] <= b.hi[a]);
+                        inside_none += (inside && hits.is_empty()) as usize;
+                        if still.clear_of(c, r) {
+                            assert!(hits.is_empty(), "sphere at {c:?}, r = {r}, cleared but touches {hits:?}");
+                            cleared += 1;
+                            inside_cleared += inside as usize;
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(inside_cleared, inside_none);
+        assert!(inside_none > 1000 && cleared > inside_cleared, "{inside_none} inside touch nothing; {cleared} cleared in all");
+        // A displaced box has no clearance: its faces are not where the bounds say.
+        moved.motion.displacement = [1e-3, 0.0, 0.0];
+        assert!(WallNow::of(&moved, 0.0).clear.is_none());
     }
 }
