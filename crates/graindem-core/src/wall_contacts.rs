@@ -8,12 +8,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thin_vec::ThinVec;
 
-use crate::contact::hertz_mindlin::normal_tangential;
-use crate::contact::rolling::constant_torque;
-use crate::contact::{contact_force, strain_energy, ContactForce, ContactHistory, ContactKinematics, HertzMindlin, PairParams};
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, PairParams};
 use crate::forces::Context;
 use crate::geometry::{MeshScratch, Wall, WallHit, WallShape};
-use crate::lanes::{lane_of, lanes, on_avx2, vec_lanes, WIDTH};
 use crate::material::RollingModel;
 use crate::math::*;
 use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential};
@@ -90,6 +87,8 @@ struct WallNow {
     /// in reach of a box touch none of its faces (a bed of grains: 640 of 1 090 a step), and
     /// this turns them away before the wall's own search.
     clear: Option<[Vec3; 2]>,
+    /// The point the wall's loads turn about ([`crate::geometry::Motion::pivot_world`]).
+    pivot: Vec3,
 }
 
 impl WallNow {
@@ -104,7 +103,7 @@ impl WallNow {
             ]),
             _ => None,
         };
-        WallNow { displaced, velocity: w.motion.velocity_at(time), clear }
+        WallNow { displaced, velocity: w.motion.velocity_at(time), clear, pivot: w.motion.pivot_world() }
     }
 
     /// Whether a sphere at `c` of radius `r` surely touches none of the wall.
@@ -136,10 +135,8 @@ impl<'a> WallStep<'a> {
 pub(crate) struct WallScratch {
     mesh: MeshScratch,
     hits: Vec<WallHit>,
-    /// The part's wall contacts of this step, in sphere order, before and after their law.
-    jobs: Vec<WallJob>,
-    /// Positions in `jobs` of the contacts left to the lanes.
-    queued: Vec<u32>,
+    /// One sphere's wall contacts of this step, before they replace its last step's.
+    fresh: Vec<WallContact>,
     /// The loads this thread's spheres put on the walls this step, in sphere order, for
     /// [`wall_loads`].
     loads: Vec<WallLoad>,
@@ -155,31 +152,11 @@ struct WallLoad {
     torque: Vec3,
 }
 
-/// A wall contact of this step: what its law reads, then what it gives.
-#[derive(Clone, Copy)]
-struct WallJob {
-    /// The sphere, as an index into the part's spheres.
-    sphere: u32,
-    wall: u32,
-    feature: u32,
-    k: ContactKinematics,
-    hm: HertzMindlin,
-    rolling_friction: f64,
-    point: Vec3,
-    /// From the body's centre of mass to the contact point.
-    rho: Vec3,
-    radius: f64,
-    history: ContactHistory,
-    /// The law's result, and the sphere's share of the strain energy (J).
-    force: ContactForce,
-    energy: f64,
-}
-
 /// The wall contacts of a part's spheres, from sphere `s0` on, replacing their last step's in
-/// `contacts` (one per sphere). Found sphere by sphere, [`JOBS`] or so at a time; the contacts
-/// whose law fits the lanes (see [`crate::contact::MaterialPair::fits_lanes`]) are then
-/// computed [`WIDTH`] at a time, through the same code as one at a time, so a contact gets the
-/// same bits either way (tested). Returns true if an overlap is too deep.
+/// `contacts` (one per sphere), each computed where it is found, one at a time. (The lanes'
+/// law, four contacts at a time, saved what the contacts' copies to and from the lanes spent:
+/// a bed of grains took 583 instructions a sphere-step that way, 581 this way, in the same
+/// time.) Returns true if an overlap is too deep.
 ///
 /// Where no sphere out of reach of the walls holds a contact ([`NearWalls::swept`]), only the
 /// spheres in reach are visited: the others would find none.
@@ -187,65 +164,40 @@ pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut
     // One loop for both ways, so that the sphere's search stays inlined in it.
     let near = ws.visit.map(|near| &near[near.partition_point(|&s| (s as usize) < s0)..near.partition_point(|&s| (s as usize) < s0 + contacts.len())]);
     let visits = near.map_or(contacts.len(), <[u32]>::len);
-    let WallScratch { mesh, hits, jobs, queued, loads } = scratch;
-    jobs.clear();
-    queued.clear();
+    let WallScratch { mesh, hits, fresh, loads } = scratch;
     loads.clear();
     let mut too_deep = false;
     for n in 0..visits {
         let k = near.map_or(n, |near| near[n] as usize - s0);
-        let before = jobs.len();
-        too_deep |= find_wall_contacts(ctx, ws, s0 + k, k as u32, &contacts[k], mesh, hits, jobs, queued);
-        if jobs.len() == before {
-            contacts[k].clear();
-        } else if jobs.len() >= JOBS {
-            finish_jobs(ctx, ws, contacts, jobs, queued, loads);
-        }
+        fresh.clear();
+        too_deep |= find_wall_contacts(ctx, ws, s0 + k, &contacts[k], mesh, hits, fresh, loads);
+        replace_contacts(&mut contacts[k], fresh);
     }
-    finish_jobs(ctx, ws, contacts, jobs, queued, loads);
     too_deep
 }
 
-/// Wall contacts found before their law is computed and they are written back: a few
-/// thousand bytes' worth, so that the jobs stay in the cache and a bed with many wall contacts
-/// holds no buffer of them all (50 000 spheres have ~5 000).
-const JOBS: usize = 256;
-
-/// The jobs' law computed (the queued ones in lanes), then the contacts written in place of
-/// the last step's, sphere by sphere (each sphere's jobs follow one another), with their loads
-/// on the walls; the jobs and the queue emptied.
-fn finish_jobs(ctx: &Context, ws: &WallStep, contacts: &mut [SphereWallContacts], jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>, loads: &mut Vec<WallLoad>) {
-    compute_queued(ctx, jobs, queued);
-    let mut last = None;
-    for job in jobs.iter() {
-        let sphere = &mut contacts[job.sphere as usize];
-        if last != Some(job.sphere) {
-            sphere.clear();
-            last = Some(job.sphere);
+/// A sphere's contacts `last` replaced by `fresh`: in place when as many (most steps), else
+/// with room for just as many (most spheres at a wall touch one; a vector's first growth
+/// would make room for four).
+#[inline(always)]
+fn replace_contacts(last: &mut SphereWallContacts, fresh: &[WallContact]) {
+    if last.len() == fresh.len() {
+        last.copy_from_slice(fresh);
+    } else {
+        last.clear();
+        if last.capacity() < fresh.len() {
+            last.reserve_exact(fresh.len());
         }
-        let f = job.force;
-        let lever = cross(job.rho, f.force);
-        let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, job.radius)) } else { (add(lever, f.rolling), ZERO) };
-        // Most spheres at a wall touch one: room for one more contact at a time (a
-        // vector's first growth makes room for four).
-        if sphere.len() == sphere.capacity() {
-            sphere.reserve_exact(1);
-        }
-        sphere.push(WallContact { wall: job.wall, feature: job.feature, history: job.history, force: f.force, torque_body, rolling, point: job.point, energy: job.energy });
-        let on_wall = scale(f.force, -1.0);
-        let pivot = ws.walls[job.wall as usize].motion.pivot_world();
-        loads.push(WallLoad { wall: job.wall, force: on_wall, torque: cross(sub(job.point, pivot), on_wall) });
+        last.extend_from_slice(fresh);
     }
-    jobs.clear();
-    queued.clear();
 }
 
-/// The wall contacts of sphere `s` (index `k` in its part; `last`: its contacts of the last
-/// step, read for their histories) as jobs: those whose law fits the lanes queued, the others
-/// computed here. Returns true if an overlap is too deep.
+/// The wall contacts of sphere `s` (`last`: its contacts of the last step, read for their
+/// histories), appended to `fresh`, and their loads on the walls to `loads`. Returns true if
+/// an overlap is too deep.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
+fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut Vec<WallLoad>) -> bool {
     let near = ws.near[s];
     if near == 0 && !ws.test_all {
         return false;
@@ -260,11 +212,11 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &Sph
         while todo != 0 {
             let wi = todo.trailing_zeros() as usize;
             todo &= todo - 1;
-            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, mesh, hits, jobs, queued);
+            too_deep |= wall_contacts_of(ctx, ws, wi, v, last, mesh, hits, fresh, loads);
         }
     } else {
         for wi in (0..ws.walls.len()).filter(|&wi| wi >= 64 || tested & (1 << wi) != 0) {
-            too_deep |= wall_jobs(ctx, ws, wi, v, k, last, mesh, hits, jobs, queued);
+            too_deep |= wall_contacts_of(ctx, ws, wi, v, last, mesh, hits, fresh, loads);
         }
     }
     too_deep
@@ -273,7 +225,7 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, k: u32, last: &Sph
 /// [`find_wall_contacts`] with wall `wi`, for sphere view `v`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, jobs: &mut Vec<WallJob>, queued: &mut Vec<u32>) -> bool {
+fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut Vec<WallLoad>) -> bool {
     let w = &ws.walls[wi];
     if !w.enabled {
         return false;
@@ -287,7 +239,7 @@ fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, la
     w.hits_placed(c, r, ws.now[wi].displaced, mesh, hits);
     for hit in hits.iter() {
         too_deep |= hit.overlap > ctx.max_overlap * r;
-        let history = last.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
+        let mut history = last.iter().find(|o| o.wall == wi as u32 && o.feature == hit.feature).map(|o| o.history).unwrap_or_default();
         let mp = ctx.pair(v.material, w.material);
         // Contact point halfway into the overlap, as for sphere pairs: the lever arm of the
         // tangential force is R − δ/2.
@@ -298,77 +250,28 @@ fn wall_jobs(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, k: u32, la
         let vp = add(v.vel, cross(v.omega, rho));
         let vw = w.motion.point_velocity(ws.now[wi].velocity, point);
         let kin = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
-        let mut job = WallJob {
-            sphere: k,
-            wall: wi as u32,
-            feature: hit.feature,
-            k: kin,
+        let p = PairParams {
             hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
             rolling_friction: mp.rolling_friction,
-            point,
-            rho,
-            radius: r,
-            history,
-            force: ContactForce::default(),
-            energy: 0.0,
+            rolling_model: mp.rolling_model,
+            rolling_damping: mp.rolling_damping,
+            rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd { inertia_about_contact(v) } else { 0.0 },
         };
-        if mp.fits_lanes() {
-            job.force.constant_torque = mp.rolling_model == RollingModel::Cdt;
-            queued.push(jobs.len() as u32);
+        let f = contact_force(&kin, &p, &mut history, ctx.dt);
+        let energy = if mp.breakable {
+            let (un, ut) = strain_energy(&p, hit.overlap, &history);
+            mp.share * (un + mp.shear_fraction.0 * ut)
         } else {
-            let p = PairParams {
-                hm: job.hm,
-                rolling_friction: mp.rolling_friction,
-                rolling_model: mp.rolling_model,
-                rolling_damping: mp.rolling_damping,
-                rolling_inertia_contact: inertia_about_contact(v),
-            };
-            job.force = contact_force(&kin, &p, &mut job.history, ctx.dt);
-            if mp.breakable {
-                let (un, ut) = strain_energy(&p, hit.overlap, &job.history);
-                job.energy = mp.share * (un + mp.shear_fraction.0 * ut);
-            }
-        }
-        job.history.overlap = hit.overlap;
-        jobs.push(job);
+            0.0
+        };
+        history.overlap = hit.overlap;
+        let lever = cross(rho, f.force);
+        let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
+        fresh.push(WallContact { wall: wi as u32, feature: hit.feature, history, force: f.force, torque_body, rolling, point, energy });
+        let on_wall = scale(f.force, -1.0);
+        loads.push(WallLoad { wall: wi as u32, force: on_wall, torque: cross(sub(point, ws.now[wi].pivot), on_wall) });
     }
     too_deep
-}
-
-/// The queued jobs, [`WIDTH`] at a time: Hertz–Mindlin with the constant (or no) rolling
-/// torque, as [`contact_force`] computes it one at a time. On AVX2 where the CPU has it
-/// ([`on_avx2`]: the same operations, so the same bits): the wall pass around them runs
-/// slower built for AVX2, these lanes faster.
-fn compute_queued(ctx: &Context, jobs: &mut [WallJob], queued: &[u32]) {
-    on_avx2(#[inline(always)] || {
-        for chunk in queued.chunks(WIDTH) {
-            // A short last chunk repeats its last job in the spare lanes; their results are dropped.
-            let j: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize);
-            let job: [&WallJob; WIDTH] = from_fn(|l| &jobs[j[l]]);
-            let k = ContactKinematics {
-                normal: vec_lanes(|l| job[l].k.normal),
-                overlap: lanes(|l| job[l].k.overlap),
-                rel_vel: vec_lanes(|l| job[l].k.rel_vel),
-                rel_omega: vec_lanes(|l| job[l].k.rel_omega),
-            };
-            let hm = HertzMindlin {
-                e_star: lanes(|l| job[l].hm.e_star),
-                g_star: lanes(|l| job[l].hm.g_star),
-                r_star: lanes(|l| job[l].hm.r_star),
-                m_star: lanes(|l| job[l].hm.m_star),
-                m_star_t: lanes(|l| job[l].hm.m_star_t),
-                damping: lanes(|l| job[l].hm.damping),
-                friction: lanes(|l| job[l].hm.friction),
-            };
-            let mut xi = vec_lanes(|l| job[l].history.tangential);
-            let nt = normal_tangential(&k, &hm, &mut xi, ctx.dt);
-            let rolling = constant_torque(&k, lanes(|l| job[l].rolling_friction), nt.normal_force);
-            for (l, &e) in chunk.iter().enumerate() {
-                let job = &mut jobs[e as usize];
-                (job.force.force, job.force.rolling, job.history.tangential) = (lane_of(nt.force, l), lane_of(rolling, l), lane_of(xi, l));
-            }
-        }
-    })
 }
 
 /// The walls' loads: the reaction of each wall contact, added in sphere order (the parts'
@@ -461,15 +364,13 @@ mod tests {
     }
 
     #[test]
-    fn lanes_give_the_bits_of_one_wall_contact_at_a_time() {
+    fn a_breakable_law_gives_the_same_wall_contacts_with_their_strain_energy() {
         let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
         let steel = Material::new("steel", 7800.0, 8e10, 0.3).unwrap();
         let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
-        let lanes_pair = MaterialPair::new(&wheat, &steel, &it);
-        // The same law, breakable: it no longer fits the lanes and goes one contact at a time
-        // (its strain energy aside, the same numbers).
-        let one_pair = MaterialPair { breakable: true, ..lanes_pair };
-        assert!(lanes_pair.fits_lanes() && !one_pair.fits_lanes());
+        let plain = MaterialPair::new(&wheat, &steel, &it);
+        // The same law, its strain energy tracked: the same forces, histories and loads.
+        let breakable = MaterialPair { breakable: true, ..plain };
         let mut walls = vec![
             Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1),
             Wall::new(WallShape::Plane(Plane { point: [0.0, 0.0, 1e-6], normal: [0.0, 0.0, 1.0] }), 1),
@@ -487,26 +388,37 @@ mod tests {
             for _ in 0..2 {
                 assert!(!part_walls(&ctx, &ws, 0, &mut contacts, &mut scratch));
                 let loads: Vec<(u32, Vec3, Vec3)> = scratch.loads.iter().map(|l| (l.wall, l.force, l.torque)).collect();
-                let all: Vec<_> = contacts.iter().flatten().map(|c| (c.wall, c.feature, c.history, c.force, c.torque_body, c.rolling, c.point)).collect();
-                steps.push((all, loads));
+                steps.push((contacts.clone(), loads));
             }
             steps
         };
-        let (lanes, one) = (run(lanes_pair), run(one_pair));
-        assert_eq!(lanes, one);
-        let contacts = &lanes[1].0;
-        assert!(contacts.len() > 2 * WIDTH + 1, "several vectors and a short one ({} contacts)", contacts.len());
+        let without_energy = |steps: &[(Vec<SphereWallContacts>, Vec<(u32, Vec3, Vec3)>)]| {
+            steps.iter().map(|(c, loads)| (c.iter().flatten().map(|c| (c.wall, c.feature, c.history, c.force, c.torque_body, c.rolling, c.point)).collect::<Vec<_>>(), loads.clone())).collect::<Vec<_>>()
+        };
+        let (plain_steps, breakable_steps) = (run(plain), run(breakable));
+        assert_eq!(without_energy(&plain_steps), without_energy(&breakable_steps));
+        let contacts = &without_energy(&breakable_steps)[1].0;
+        assert!(contacts.len() > 2 * views.len(), "several contacts a sphere ({})", contacts.len());
         assert!(contacts.iter().any(|c| c.2.tangential != ZERO) && contacts.iter().any(|c| c.5 != ZERO), "histories and rolling torques are covered");
+        // The sphere's share of the Hertz energy 8/15 E* √R δ^(5/2) (these materials keep no
+        // tangential share), to rounding; none without breakage.
+        for (v, (p, b)) in views.iter().zip(plain_steps[1].0.iter().zip(&breakable_steps[1].0)) {
+            for (p, b) in p.iter().zip(b.iter()) {
+                let delta = b.history.overlap;
+                let hertz = breakable.share * 8.0 / 15.0 * breakable.e_star * (v.radius * delta).sqrt() * delta * delta;
+                assert!(p.energy == 0.0 && (b.energy - hertz).abs() <= 1e-12 * hertz, "{} J against {hertz} J", b.energy);
+            }
+        }
     }
 
-    /// One material pair, wheat on wheat, whose law fits the lanes, for two materials.
+    /// One material pair, wheat on wheat, for two materials.
     fn wheat_pairs() -> Vec<Option<MaterialPair>> {
         let wheat = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
         let it = Interaction::new(0.5, 0.3, 0.05, RollingModel::Cdt, 0.0).unwrap();
         vec![Some(MaterialPair::new(&wheat, &wheat, &it)); 4]
     }
 
-    fn lanes_context<'a>(views: &'a [SphereView], table: &'a [Option<MaterialPair>]) -> Context<'a> {
+    fn wheat_context<'a>(views: &'a [SphereView], table: &'a [Option<MaterialPair>]) -> Context<'a> {
         Context { views, table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, any_breakable: false, kick: None }
     }
 
@@ -516,7 +428,7 @@ mod tests {
         // its mask: until a pass has gone over every sphere, a pass must not skip it.
         let (table, views) = (wheat_pairs(), spheres_at_walls());
         let walls = vec![Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1)];
-        let ctx = lanes_context(&views, &table);
+        let ctx = wheat_context(&views, &table);
         let mut mask = vec![WallMask::MAX; views.len()];
         mask[0] = 0;
         let mut near = NearWalls::of(mask);
@@ -538,7 +450,7 @@ mod tests {
         // The box and the turning plate as walls 0 and 1, then as walls 68 and 69 behind 68
         // planes out of every sphere's reach: the same contacts, on the same features.
         let (table, views) = (wheat_pairs(), spheres_at_walls());
-        let ctx = lanes_context(&views, &table);
+        let ctx = wheat_context(&views, &table);
         let mut plate = Wall::new(WallShape::Plane(Plane { point: [0.0, 0.0, 1e-6], normal: [0.0, 0.0, 1.0] }), 1);
         plate.motion.omega = [0.0, 0.0, 3.0];
         let reached = vec![Wall::new(WallShape::Box(BoxInside { lo: ZERO, hi: [0.02, 0.02, 0.05], open: [false; 6] }), 1), plate];
