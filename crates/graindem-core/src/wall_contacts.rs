@@ -84,7 +84,7 @@ struct WallNow {
     /// Translational velocity at the step's time.
     velocity: Vec3,
     /// Bounds (lower, upper) within which a whole sphere touches none of the wall: most spheres
-    /// in reach of a box touch none of its faces (a bed of grains: 640 of 1 090 a step), and
+    /// in reach of a box touch none of its faces (a bed of grains: 644 of 1 090 a step), and
     /// this turns them away before the wall's own search.
     clear: Option<[Vec3; 2]>,
     /// The point the wall's loads turn about ([`crate::geometry::Motion::pivot_world`]).
