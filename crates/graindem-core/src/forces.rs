@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use crossbeam_utils::CachePadded;
 
 use crate::contact::{MaterialPair, PairHistory};
-use crate::pair_contacts::{entry_contact, Histories, PairOut, PairState, Touching, RUN};
+use crate::pair_contacts::{Histories, PairOut, PairState, Touching, RUN};
 use crate::integrate;
 use crate::lanes::on_avx2;
 use crate::math::*;
@@ -31,7 +31,7 @@ pub(crate) struct ContactScratch {
     /// Each share's and each part's records are on cache lines of their own: threads write them
     /// in their inner loops, and sharing a line with the next part's cost the two-thread pass
     /// ~6 % (measured).
-    crossing: Vec<CachePadded<Vec<Crossing>>>,
+    crossing: Vec<CachePadded<CrossingShare>>,
     /// Scratch of each part, for its pairs and its spheres' walls.
     touching: Vec<CachePadded<Touching>>,
     walls: Vec<CachePadded<WallScratch>>,
@@ -51,6 +51,19 @@ impl ContactScratch {
     pub(crate) fn balance_mut(&mut self) -> &mut PartBalance {
         &mut self.balance
     }
+}
+
+/// One share of the crossing entries: its touching ones in list order, and its entries as a
+/// run of their own, for the lanes of [`Touching::compute`] (a share of the 10 000-sphere bed's
+/// holds ~550 entries, half of them touching: one pair at a time, they cost the calling thread
+/// 141 000 instructions a step more on two threads).
+#[derive(Clone, Default)]
+struct CrossingShare {
+    records: Vec<Crossing>,
+    owner: Vec<u32>,
+    partner: Vec<u32>,
+    pair: Vec<PairHistory>,
+    rolling: Vec<Vec3>,
 }
 
 /// A touching pair whose partner lies in a later part of the pair loop, computed first.
@@ -141,22 +154,35 @@ pub(crate) fn contact_forces(
     // with the run of histories from its first entry to the next share's.
     let shares = if parts > 1 { parts } else { 0 };
     let share_start = |c: usize| c * crossing_entries.len() / shares;
-    let share_of = |c: usize| crossing_entries[share_start(c)..share_start(c + 1)].iter();
+    let share_of = |c: usize| &crossing_entries[share_start(c)..share_start(c + 1)];
     // An empty share's run of histories is empty: it starts where the next share's does.
     let share_cuts: Vec<usize> =
         (0..=shares).map(|c| if c == 0 { 0 } else { crossing_entries.get(share_start(c)).map_or(history.len(), |&e| e as usize) }).collect();
     sc.crossing.resize_with(shares, Default::default);
-    sc.crossing.iter_mut().for_each(|c| c.clear()); // a last step's are stale
+    sc.crossing.iter_mut().for_each(|c| c.records.clear()); // a last step's are stale
     let mut too_deep = false;
     if shares > 0 {
         too_deep |= team
-            .map((split_histories(history, rolling, &share_cuts), &mut sc.crossing).into_parts(), |c, (mut h, crossing)| {
+            .map((split_histories(history, rolling, &share_cuts), &mut sc.crossing, &mut sc.touching).into_parts(), |c, (h, share, touching)| {
+                let (share, base) = (&mut **share, share_cuts[c]);
                 let mut too_deep = false;
-                for &e in share_of(c) {
-                    let (e, mut out) = (e as usize, PairOut::default());
-                    let state = entry_contact(ctx, &mut h, e - share_cuts[c], &mut out, owner[e], partner[e], &mut too_deep);
-                    if state != PairState::Apart {
-                        crossing.push(Crossing { entry: e as u32, state, out });
+                for run in share_of(c).chunks(RUN) {
+                    let at = |e: u32| e as usize - base;
+                    share.owner.clear();
+                    share.owner.extend(run.iter().map(|&e| owner[e as usize]));
+                    share.partner.clear();
+                    share.partner.extend(run.iter().map(|&e| partner[e as usize]));
+                    share.pair.clear();
+                    share.pair.extend(run.iter().map(|&e| h.pair[at(e)]));
+                    share.rolling.clear();
+                    share.rolling.extend(run.iter().filter(|_| !h.rolling.is_empty()).map(|&e| h.rolling[at(e)]));
+                    too_deep |= touching.compute(ctx, Histories { pair: &mut share.pair, rolling: &mut share.rolling }, &share.owner, &share.partner, u32::MAX);
+                    share.records.extend(touching.pairs().map(|(t, state, &out)| Crossing { entry: run[t], state, out }));
+                    for (t, &e) in run.iter().enumerate() {
+                        h.pair[at(e)] = share.pair[t];
+                        if let Some(r) = h.rolling.get_mut(at(e)) {
+                            *r = share.rolling[t];
+                        }
                     }
                 }
                 too_deep
@@ -181,7 +207,7 @@ pub(crate) fn contact_forces(
             too_deep |= part_walls(ctx, ws, cuts[p], wc, scratch);
             // First the crossing entries of earlier parts that name this part's spheres, in list
             // order: with one part, too, they come before any of the part's own entries.
-            let mut crossing = crossing.iter().flat_map(|c| c.iter()).peekable();
+            let mut crossing = crossing.iter().flat_map(|c| c.records.iter()).peekable();
             let spheres = cuts[p] as u32..limit;
             while let Some(c) = crossing.next_if(|c| (c.entry as usize) < entries.start) {
                 let j = partner[c.entry as usize];

@@ -173,23 +173,6 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, a: &Sp
     PairState::touching(f.constant_torque)
 }
 
-/// One list entry (spheres i and j) on its own: its contact written to `out` if they touch,
-/// else its history reset, as [`Touching::compute`] does for a run.
-pub(crate) fn entry_contact(ctx: &Context, hist: &mut Histories, e: usize, out: &mut PairOut, i: u32, j: u32, too_deep: &mut bool) -> PairState {
-    let (a, b) = (&ctx.views[i as usize], &ctx.views[j as usize]);
-    let cut = a.radius + b.radius;
-    if norm2(sub(a.pos, b.pos)) >= cut * cut {
-        if hist.has_history(e) {
-            hist.set(e, &ContactHistory::default());
-        }
-        return PairState::Apart;
-    }
-    let mut h = hist.get(e);
-    let state = pair_contact(ctx, &mut h, out, a, b, too_deep);
-    hist.set(e, &h);
-    state
-}
-
 /// The histories of a run of list entries: each entry's [`PairHistory`] and, while the list
 /// keeps them, its rolling torque (`rolling` is empty otherwise).
 pub(crate) struct Histories<'a> {

@@ -87,12 +87,12 @@ fn sphere_rolls_across_mesh_edge_as_on_plane() {
     assert!(norm(sub(on_plane, on_mesh)) < 1e-9, "{on_plane:?} vs {on_mesh:?}");
 }
 
-/// A bed of settling clumps and spheres in a box.
-fn bed(seed: u64) -> Simulation {
+/// A bed of settling clumps and spheres in a box, its rolling resistance by `rolling`.
+fn bed(seed: u64, rolling: RollingModel) -> Simulation {
     let mut sim = Simulation::new([0.0, 0.0, -9.81], seed).unwrap();
     let m = sim.add_material(wheat()).unwrap();
     let w = sim.add_material(rigid(0.25)).unwrap();
-    let it = Interaction::new(0.405, 0.322, 0.039, RollingModel::Cdt, 0.0).unwrap();
+    let it = Interaction::new(0.405, 0.322, 0.039, rolling, 0.3).unwrap();
     sim.set_interaction(m, m, it.clone()).unwrap();
     sim.set_interaction(m, w, it).unwrap();
     let grain = [[-1.5e-3, 0.0, 0.0, 1.1e-3], [0.0, 0.0, 0.0, 1.4e-3], [1.5e-3, 0.0, 0.0, 1.1e-3]];
@@ -119,13 +119,20 @@ fn bed(seed: u64) -> Simulation {
 
 /// Bit-identical results with 1, 2 and 3 threads (one thread walks the pair list once, adding
 /// each pair to its bodies; more cut it into parts, with pairs crossing between parts computed
-/// apart: every body must see the same additions in the same order).
+/// apart: every body must see the same additions in the same order), with the constant rolling
+/// torque and with the elastic one, whose list keeps a rolling history per pair.
 #[test]
 fn results_do_not_depend_on_thread_count() {
+    for rolling in [RollingModel::Cdt, RollingModel::Epsd] {
+        thread_counts_agree(rolling);
+    }
+}
+
+fn thread_counts_agree(rolling: RollingModel) {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
-            let mut sim = bed(3);
+            let mut sim = bed(3, rolling);
             // Pieces this small split a bed of 150 bodies between the threads.
             sim.pieces = graindem_core::parallel::LoopPieces { pairs: 16, items: 16 };
             sim.run(4000, |_, _| true).unwrap();
@@ -135,7 +142,7 @@ fn results_do_not_depend_on_thread_count() {
     let (p1, w1) = run(1);
     for threads in [2, 3] {
         let (p, w) = run(threads);
-        assert!(p1 == p && w1 == w, "positions or spins differ between 1 and {threads} threads");
+        assert!(p1 == p && w1 == w, "positions or spins differ between 1 and {threads} threads ({rolling:?})");
     }
 }
 
@@ -145,7 +152,7 @@ fn checkpoint_continues_bit_identically() {
     let dir = std::env::temp_dir().join(format!("graindem-ck-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("bed.ckpt");
-    let mut a = bed(5);
+    let mut a = bed(5, RollingModel::Cdt);
     a.run(2500, |_, _| true).unwrap();
     assert!(a.contact_statistics().0 > 0, "contacts must exist at the save point");
     checkpoint::save(&a, &path).unwrap();
@@ -161,7 +168,7 @@ fn checkpoint_continues_bit_identically() {
 /// A step above the Rayleigh time is refused; an exploding overlap stops the run with the body id.
 #[test]
 fn unsafe_steps_are_refused_or_stopped() {
-    let mut sim = bed(1);
+    let mut sim = bed(1, RollingModel::Cdt);
     let tr = sim.rayleigh_time();
     let err = sim.set_dt(1.01 * tr).unwrap_err().to_string();
     assert!(err.contains("Rayleigh") && err.contains("dt"), "{err}");
