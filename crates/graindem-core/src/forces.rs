@@ -165,9 +165,9 @@ pub(crate) fn contact_forces(
         too_deep |= team
             .map((split_histories(history, rolling, &share_cuts), &mut sc.crossing, &mut sc.touching).into_parts(), |c, (h, share, touching)| {
                 let (share, base) = (&mut **share, share_cuts[c]);
+                let at = |e: u32| e as usize - base; // an entry's place in the share's histories
                 let mut too_deep = false;
                 for run in share_of(c).chunks(RUN) {
-                    let at = |e: u32| e as usize - base;
                     share.owner.clear();
                     share.owner.extend(run.iter().map(|&e| owner[e as usize]));
                     share.partner.clear();
@@ -175,7 +175,9 @@ pub(crate) fn contact_forces(
                     share.pair.clear();
                     share.pair.extend(run.iter().map(|&e| h.pair[at(e)]));
                     share.rolling.clear();
-                    share.rolling.extend(run.iter().filter(|_| !h.rolling.is_empty()).map(|&e| h.rolling[at(e)]));
+                    if !h.rolling.is_empty() {
+                        share.rolling.extend(run.iter().map(|&e| h.rolling[at(e)]));
+                    }
                     too_deep |= touching.compute(ctx, Histories { pair: &mut share.pair, rolling: &mut share.rolling }, &share.owner, &share.partner, u32::MAX);
                     share.records.extend(touching.pairs().map(|(t, state, &out)| Crossing { entry: run[t], state, out }));
                     for (t, &e) in run.iter().enumerate() {

@@ -151,17 +151,7 @@ fn pair_contact(ctx: &Context, h: &mut ContactHistory, out: &mut PairOut, a: &Sp
     let t = touch(&Side::of(a), &Side::of(b), ctx.max_overlap);
     *too_deep |= t.too_deep;
     let mp = ctx.pair(a.material, b.material);
-    let p = PairParams {
-        hm: hertz_mindlin_of(mp, t.r_star, t.m_star, t.m_star_t),
-        rolling_friction: mp.rolling_friction,
-        rolling_model: mp.rolling_model,
-        rolling_damping: mp.rolling_damping,
-        rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd {
-            1.0 / (1.0 / inertia_about_contact(a) + 1.0 / inertia_about_contact(b))
-        } else {
-            0.0
-        },
-    };
+    let p = pair_params(mp, t.r_star, t.m_star, t.m_star_t, || 1.0 / (1.0 / inertia_about_contact(a) + 1.0 / inertia_about_contact(b)));
     let f = contact_force(&t.k, &p, h, ctx.dt);
     let (energy_i, energy_j) = if mp.breakable {
         let (un, ut) = strain_energy(&p, t.k.overlap, h);
@@ -208,10 +198,18 @@ impl Histories<'_> {
     }
 }
 
-/// Hertz–Mindlin parameters of a material pair at a contact's effective radius and masses.
+/// The law of a material pair at a contact's effective radius and masses, for
+/// [`contact_force`]; the rolling inertia about the contact (`inertia`) is worked out only for
+/// the elastic rolling spring, the one law that reads it.
 #[inline(always)]
-pub(crate) fn hertz_mindlin_of(mp: &MaterialPair, r_star: f64, m_star: f64, m_star_t: f64) -> HertzMindlin {
-    HertzMindlin { e_star: mp.e_star, g_star: mp.g_star, r_star, m_star, m_star_t, damping: mp.damping, friction: mp.friction }
+pub(crate) fn pair_params(mp: &MaterialPair, r_star: f64, m_star: f64, m_star_t: f64, inertia: impl FnOnce() -> f64) -> PairParams {
+    PairParams {
+        hm: HertzMindlin { e_star: mp.e_star, g_star: mp.g_star, r_star, m_star, m_star_t, damping: mp.damping, friction: mp.friction },
+        rolling_friction: mp.rolling_friction,
+        rolling_model: mp.rolling_model,
+        rolling_damping: mp.rolling_damping,
+        rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd { inertia() } else { 0.0 },
+    }
 }
 
 /// What one vector of pairs gives: per lane, the contact and the history to store.

@@ -8,12 +8,11 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thin_vec::ThinVec;
 
-use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics, PairParams};
+use crate::contact::{contact_force, strain_energy, ContactHistory, ContactKinematics};
 use crate::forces::Context;
 use crate::geometry::{MeshScratch, Wall, WallHit, WallShape};
-use crate::material::RollingModel;
 use crate::math::*;
-use crate::pair_contacts::{hertz_mindlin_of, inertia_about_contact, inv_mass_at, inv_mass_tangential};
+use crate::pair_contacts::{inertia_about_contact, inv_mass_at, inv_mass_tangential, pair_params};
 use crate::sphere_view::SphereView;
 
 /// A contact of one sphere with a wall, with its history.
@@ -250,13 +249,7 @@ fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, las
         let vp = add(v.vel, cross(v.omega, rho));
         let vw = w.motion.point_velocity(ws.now[wi].velocity, point);
         let kin = ContactKinematics { normal: hit.normal, overlap: hit.overlap, rel_vel: sub(vp, vw), rel_omega: sub(v.omega, w.motion.omega) };
-        let p = PairParams {
-            hm: hertz_mindlin_of(mp, r, m_star, m_star_t),
-            rolling_friction: mp.rolling_friction,
-            rolling_model: mp.rolling_model,
-            rolling_damping: mp.rolling_damping,
-            rolling_inertia_contact: if mp.rolling_model == RollingModel::Epsd { inertia_about_contact(v) } else { 0.0 },
-        };
+        let p = pair_params(mp, r, m_star, m_star_t, || inertia_about_contact(v));
         let f = contact_force(&kin, &p, &mut history, ctx.dt);
         let energy = if mp.breakable {
             let (un, ut) = strain_energy(&p, hit.overlap, &history);
@@ -337,7 +330,7 @@ mod tests {
     use super::*;
     use crate::contact::MaterialPair;
     use crate::geometry::{BoxInside, Plane, WallShape};
-    use crate::material::{Interaction, Material};
+    use crate::material::{Interaction, Material, RollingModel};
     use crate::parallel::LoopPieces;
 
     /// Spheres in the corner of a box standing on a plane, touching one to three of its faces
