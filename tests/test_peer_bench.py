@@ -127,3 +127,13 @@ def test_the_table_names_the_processor(bench, tmp_path):
     info.write_text("processor\t: 0\nflags\t: fpu\n")
     assert bench.cpu_model(info) == "unknown CPU"
     assert bench.cpu_model(tmp_path / "absent") == "unknown CPU"
+
+
+@pytest.mark.parametrize("args, named", [(["--n", "0"], "--n"), (["--grains", "-5"], "--grains"),
+                                         (["--repeat", "0"], "--repeat"), (["--settle", "ten"], "--settle")])
+def test_bad_counts_are_refused_by_name(args, named):
+    # Refused before LIGGGHTS is looked for or installed: the error names the option, the value
+    # and the smallest allowed.
+    out = subprocess.run([sys.executable, str(BENCH), *args], capture_output=True, text=True, check=False)
+    assert out.returncode == 2, out.stderr
+    assert f"argument {named}" in out.stderr and repr(args[1]) in out.stderr and "must be an integer >=" in out.stderr, out.stderr

@@ -603,21 +603,36 @@ def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> 
     return same_bed(scene, lig_bed, g)
 
 
+def at_least(low: int):
+    """An argparse type: an integer no smaller than `low` (a bed of no spheres, or no window
+    to time, has no throughput to compare)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < low:
+            raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= {low}")
+        return value
+    return parse
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         scene, *nums, folder = sys.argv[2:]
         run_graindem_child(scene, *map(int, nums), folder)
         return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--n", type=int, nargs="*", default=[10000], help="sphere counts of the sphere scene")
-    ap.add_argument("--settle", type=int, default=20000, help="steps before timing (same for both codes)")
-    ap.add_argument("--steps", type=int, default=2000, help="timed steps per window")
-    ap.add_argument("--repeat", type=int, default=3, help="rounds of timed windows after settling; each code's best is kept")
-    ap.add_argument("--grains", type=int, nargs="*", default=[], help="grain counts of the multi-sphere scene")
+    counts, steps = at_least(1), at_least(0)
+    ap.add_argument("--n", type=counts, nargs="*", default=[10000], help="sphere counts of the sphere scene")
+    ap.add_argument("--settle", type=steps, default=20000, help="steps before timing (same for both codes)")
+    ap.add_argument("--steps", type=counts, default=2000, help="timed steps per window")
+    ap.add_argument("--repeat", type=counts, default=3, help="rounds of timed windows after settling; each code's best is kept")
+    ap.add_argument("--grains", type=counts, nargs="*", default=[], help="grain counts of the multi-sphere scene")
     ap.add_argument("--instructions", action="store_true",
                     help="count instructions a sphere-step with callgrind instead of timing (see above)")
-    ap.add_argument("--count-steps", type=int, default=50, help="--instructions: counted from this many steps to three times as many")
-    ap.add_argument("--grain-settle", type=int, default=100000,
+    ap.add_argument("--count-steps", type=counts, default=50, help="--instructions: counted from this many steps to three times as many")
+    ap.add_argument("--grain-settle", type=steps, default=100000,
                     help="steps before timing the grains (500 grains are at rest after 100 000; 2 000 are still falling after 30 000)")
     args = ap.parse_args()
     exe = ensure_tool("liggghts")
