@@ -40,11 +40,17 @@ fn main() {
     if args.get(4).map(String::as_str) == Some("--hash") {
         let b = &sim.particles.bodies;
         println!("state hash {:016x}", fnv1a(b.pos.iter().chain(&b.omega).chain(&b.vel)));
+        println!("orientation hash {:016x}", fnv1a_values(b.orient.iter().flatten().chain(b.ang_mom.iter().flatten()).copied()));
         println!("wall load hash {:016x}", fnv1a(sim.walls.iter().flat_map(|w| [&w.force, &w.torque])));
     }
 }
 
 /// FNV-1a over the bits of the vectors' components.
 fn fnv1a<'a>(vectors: impl Iterator<Item = &'a [f64; 3]>) -> u64 {
-    vectors.flatten().fold(0xcbf2_9ce4_8422_2325, |hash, x| (hash ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3))
+    fnv1a_values(vectors.flatten().copied())
+}
+
+/// FNV-1a over the bits of the values.
+fn fnv1a_values(values: impl Iterator<Item = f64>) -> u64 {
+    values.fold(0xcbf2_9ce4_8422_2325, |hash, x| (hash ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3))
 }
