@@ -99,7 +99,7 @@ impl PartSpheres<'_> {
 /// The first WIDTH values of a slice, as an array.
 #[inline(always)]
 fn copy<T: Copy>(v: &[T]) -> [T; WIDTH] {
-    std::array::from_fn(|g| v[g])
+    v[..WIDTH].try_into().expect("WIDTH values")
 }
 
 /// The first half of a velocity-Verlet step ([`integrate::kick_drift_body`]) with its half
