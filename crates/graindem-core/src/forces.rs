@@ -14,7 +14,7 @@ use crate::integrate;
 use crate::lanes::on_avx2;
 use crate::math::*;
 use crate::neighbor::NeighborList;
-use crate::parallel::{split_mut, IntoParts, LoopPieces, Team};
+use crate::parallel::{split_mut, IntoParts, LoopPieces, PerPart, Team};
 use crate::part_balance::PartBalance;
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
@@ -140,8 +140,8 @@ pub(crate) fn contact_forces(
         nl.make_crossing(cuts);
     }
     let NeighborList { owner, partner, history, rolling, start, crossing: crossing_entries, .. } = nl;
-    let entry_cuts: Vec<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
-    let body_cuts: Vec<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
+    let entry_cuts: PerPart<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
+    let body_cuts: PerPart<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     absorbed.resize(bodies.len(), 0.0);
     let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
     // What the parts read, as slices the closures hold themselves (see [`crate::sphere_view::refresh`]).
@@ -156,7 +156,7 @@ pub(crate) fn contact_forces(
     let share_start = |c: usize| c * crossing_entries.len() / shares;
     let share_of = |c: usize| &crossing_entries[share_start(c)..share_start(c + 1)];
     // An empty share's run of histories is empty: it starts where the next share's does.
-    let share_cuts: Vec<usize> =
+    let share_cuts: PerPart<usize> =
         (0..=shares).map(|c| if c == 0 { 0 } else { crossing_entries.get(share_start(c)).map_or(history.len(), |&e| e as usize) }).collect();
     sc.crossing.resize_with(shares, Default::default);
     sc.crossing.iter_mut().for_each(|c| c.records.clear()); // a last step's are stale
@@ -258,7 +258,7 @@ pub(crate) fn contact_forces(
 
 /// The list's histories cut at the entry offsets `cuts`, as [`split_mut`] cuts one array (the
 /// rolling torques only while the list keeps them).
-fn split_histories<'a>(pair: &'a mut [PairHistory], rolling: &'a mut [Vec3], cuts: &[usize]) -> Vec<Histories<'a>> {
+fn split_histories<'a>(pair: &'a mut [PairHistory], rolling: &'a mut [Vec3], cuts: &[usize]) -> PerPart<Histories<'a>> {
     let pairs = split_mut(pair, cuts);
     if rolling.is_empty() {
         return pairs.into_iter().map(|pair| Histories { pair, rolling: &mut [] }).collect();

@@ -10,6 +10,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
+use smallvec::SmallVec;
 
 /// Smallest pieces of the step's parallel loops. Results do not depend on them (each item
 /// writes only its own slot); tests set them small so that small systems are split too.
@@ -30,10 +31,16 @@ impl Default for LoopPieces {
     }
 }
 
+/// A loop's values one per part (or its cuts), inline up to four: handing out a step's loops
+/// then allocates nothing. In vectors, the two-thread step of a bed of 500 grains allocated
+/// some 45 of them, and their malloc and free took the caller ~7 000 instructions a step
+/// between the loops.
+pub(crate) type PerPart<T> = SmallVec<[T; 4]>;
+
 /// `v` cut at the offsets `cuts` (first 0, last `v.len()`) into consecutive pieces, one for
 /// each thread's part of a loop.
-pub(crate) fn split_mut<'a, T>(mut v: &'a mut [T], cuts: &[usize]) -> Vec<&'a mut [T]> {
-    let mut pieces = Vec::with_capacity(cuts.len() - 1);
+pub(crate) fn split_mut<'a, T>(mut v: &'a mut [T], cuts: &[usize]) -> PerPart<&'a mut [T]> {
+    let mut pieces = PerPart::with_capacity(cuts.len() - 1);
     for w in cuts.windows(2) {
         let (head, tail) = std::mem::take(&mut v).split_at_mut(w[1] - w[0]);
         pieces.push(head);
@@ -109,14 +116,15 @@ impl Team {
 
     /// `f(p, piece)` for each piece p, the pieces shared among the members; the results in
     /// piece order. A panic in any part is raised here once every part has stopped.
-    pub(crate) fn map<T: Send, R: Send>(&self, pieces: Vec<T>, f: impl Fn(usize, T) -> R + Sync) -> Vec<R> {
+    pub(crate) fn map<T: Send, R: Send>(&self, pieces: impl Into<PerPart<T>>, f: impl Fn(usize, T) -> R + Sync) -> PerPart<R> {
+        let pieces = pieces.into();
         let parts = pieces.len();
         if parts <= 1 || self.size == 1 {
             return pieces.into_iter().enumerate().map(|(p, t)| f(p, t)).collect();
         }
         self.start_workers();
-        let slots: Vec<Mutex<(Option<T>, Option<R>)>> = pieces.into_iter().map(|t| Mutex::new((Some(t), None))).collect();
-        let taken: Vec<AtomicBool> = (0..parts).map(|_| AtomicBool::new(false)).collect();
+        let slots: PerPart<Mutex<(Option<T>, Option<R>)>> = pieces.into_iter().map(|t| Mutex::new((Some(t), None))).collect();
+        let taken: PerPart<AtomicBool> = (0..parts).map(|_| AtomicBool::new(false)).collect();
         let panicked = Mutex::new(None);
         let call = |p: usize| {
             if taken[p].swap(true, Ordering::AcqRel) {
@@ -296,19 +304,19 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 /// a tuple of such zipped part by part.
 pub(crate) trait IntoParts {
     type Part;
-    fn into_parts(self) -> Vec<Self::Part>;
+    fn into_parts(self) -> PerPart<Self::Part>;
 }
 
-impl<T> IntoParts for Vec<T> {
+impl<T> IntoParts for PerPart<T> {
     type Part = T;
-    fn into_parts(self) -> Vec<T> {
+    fn into_parts(self) -> PerPart<T> {
         self
     }
 }
 
 impl<'a, T> IntoParts for &'a mut Vec<T> {
     type Part = &'a mut T;
-    fn into_parts(self) -> Vec<&'a mut T> {
+    fn into_parts(self) -> PerPart<&'a mut T> {
         self.iter_mut().collect()
     }
 }
@@ -317,10 +325,10 @@ macro_rules! tuple_into_parts {
     ($($t:ident $v:ident),+) => {
         impl<$($t: IntoParts),+> IntoParts for ($($t,)+) {
             type Part = ($($t::Part,)+);
-            fn into_parts(self) -> Vec<Self::Part> {
+            fn into_parts(self) -> PerPart<Self::Part> {
                 let ($($v,)+) = self;
                 $(let mut $v = $v.into_parts().into_iter();)+
-                let mut parts = Vec::new();
+                let mut parts = PerPart::new();
                 while let ($(Some($v),)+) = ($($v.next(),)+) {
                     parts.push(($($v,)+));
                 }
@@ -350,7 +358,7 @@ mod tests {
                         runs[p].fetch_add(1, Ordering::SeqCst);
                         (p, piece + 1)
                     });
-                    assert_eq!(out, (0..parts).map(|p| (p, 10 * p + 1)).collect::<Vec<_>>(), "size {size}, {parts} parts");
+                    assert_eq!(out[..], (0..parts).map(|p| (p, 10 * p + 1)).collect::<Vec<_>>(), "size {size}, {parts} parts");
                     assert!(runs.iter().all(|r| r.load(Ordering::SeqCst) == 1), "size {size}, {parts} parts");
                 }
             }
@@ -377,7 +385,7 @@ mod tests {
                     true
                 }
             });
-            assert_eq!(out, vec![true, true], "part 0 never saw part 1 start");
+            assert_eq!(out[..], [true, true], "part 0 never saw part 1 start");
         }
     }
 
@@ -388,7 +396,7 @@ mod tests {
             let r = panic::catch_unwind(AssertUnwindSafe(|| team.map(vec![0, 1], |p, _| if p == bad { panic!("part {p} fails") } else { p })));
             let msg = r.expect_err("the panic is raised").downcast::<String>().unwrap();
             assert_eq!(*msg, format!("part {bad} fails"));
-            assert_eq!(team.map(vec![5, 6], |_, x| x * 2), vec![10, 12]);
+            assert_eq!(team.map(vec![5, 6], |_, x| x * 2)[..], [10, 12]);
         }
     }
 
@@ -410,7 +418,7 @@ mod tests {
             let r = panic::catch_unwind(AssertUnwindSafe(|| team.map(vec![0, 1, 2], |_, _: i32| -> i32 { panic::panic_any(Bomb(true)) })));
             let mut payload = r.expect_err("a part's panic is raised");
             payload.downcast_mut::<Bomb>().expect("the payload is a part's").0 = false;
-            assert_eq!(team.map(vec![1, 2, 3], |_, x| x), vec![1, 2, 3]);
+            assert_eq!(team.map(vec![1, 2, 3], |_, x| x)[..], [1, 2, 3]);
         }
     }
 

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use crate::integrate::{is_isotropic, kick_drift_body, kick_drift_clumps};
 use crate::lanes::{on_avx2, WIDTH};
 use crate::math::*;
-use crate::parallel::{split_mut, IntoParts, Team};
+use crate::parallel::{split_mut, IntoParts, PerPart, Team};
 use crate::part_balance::PartBalance;
 use crate::state::{Bodies, ParticleState};
 
@@ -138,8 +138,8 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
     let nb = state.bodies.len();
     let parts = team.size().min(n / items.max(1)).max(1);
     let Bodies { pos, vel, orient, ang_mom, omega, inertia, count, force, torque, mass, first, material, .. } = &mut state.bodies;
-    let sphere_cuts = balance.cuts(build, team.size(), parts, n, |s| s, &state.spheres.body, first).to_vec();
-    let body_cuts: Vec<usize> = sphere_cuts.iter().map(|&s| if s < n { state.spheres.body[s] as usize } else { nb }).collect();
+    let sphere_cuts = PerPart::from_slice(balance.cuts(build, team.size(), parts, n, |s| s, &state.spheres.body, first));
+    let body_cuts: PerPart<usize> = sphere_cuts.iter().map(|&s| if s < n { state.spheres.body[s] as usize } else { nb }).collect();
     let timed = sphere_cuts.len() > 2; // one part has nothing to balance
     let s = &mut state.spheres;
     let moving = (split_mut(pos, &body_cuts), split_mut(vel, &body_cuts), split_mut(orient, &body_cuts), split_mut(ang_mom, &body_cuts), split_mut(omega, &body_cuts));
