@@ -1028,6 +1028,36 @@ mod tests {
     }
 
     #[test]
+    fn every_spheres_orientation_is_normalised_at_every_step() {
+        // Spinning spheres in free flight, grains among them, in parts that end on a sphere
+        // (whose normalisation the refresh leaves till the next body's): each sphere's
+        // orientation is its turns of every step, each normalised, as taken one at a time.
+        let (mut sim, grain, props) = wheat_and_steel();
+        for k in 0..11 {
+            let (p, f) = ([0.01 * k as f64, 0.0, 0.1], k as f64);
+            if k % 4 == 3 {
+                sim.add_clump(&grain, &props, p, QUAT_IDENTITY, 0, ZERO, [f, 2.0, -1.0]).unwrap();
+            } else {
+                sim.add_sphere(p, 1e-3, 0, [0.0, 0.0, 0.1], [40.0 * f - 150.0, 30.0, 7.0 * f]).unwrap();
+            }
+        }
+        sim.pieces = LoopPieces { pairs: 1, items: 3 };
+        let steps = 40;
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut run = sim.clone();
+            pool.install(|| run.run(steps, |_, _| true)).unwrap();
+            let b = &run.particles.bodies;
+            for i in (0..b.len()).filter(|&i| b.count[i] == 1) {
+                // No torque in flight: L and so ω = L / I are those of the start.
+                let w = scale(sim.particles.bodies.ang_mom[i], 1.0 / b.inertia[i][0]);
+                let q = (0..steps).fold(QUAT_IDENTITY, |q, _| quat_normalize(quat_mul(quat_from_rotvec(scale(w, run.dt)), q)));
+                assert_eq!(b.orient[i], q, "sphere body {i}, {threads} threads");
+            }
+        }
+    }
+
+    #[test]
     fn passes_built_for_avx2_give_the_bits_of_the_portable_build() {
         // Runs of four grains (turned side by side) between single spheres, on two threads.
         let run = |portable: bool| {
