@@ -28,23 +28,15 @@ fn kick_momenta<T: Real>(v: &mut [T; 3], l: &mut [T; 3], f: [T; 3], t: [T; 3], m
 /// Half kick then full drift of one body (the first half of a velocity-Verlet step): x += v·dt,
 /// orientation advanced. Done in the pass that moves the spheres with their bodies
 /// ([`crate::sphere_view::refresh`]), so a step reads and writes the bodies once there.
-///
-/// True if the body turns as a sphere does and its new orientation is left to the caller to
-/// normalise ([`quat_normalize`]): a lone sphere's position does not need it, and the
-/// normalisation's square root and division, left till after the next body's, no longer hold
-/// up the pass (10 000 spheres, one thread: ~3 % faster by the medians, measured).
-#[must_use]
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn kick_drift_body(x: &mut Vec3, v: &mut Vec3, q: &mut Quat, l: &mut Vec3, w: &mut Vec3, i: Vec3, n: u32, f: Vec3, t: Vec3, m: f64, h: f64, dt: f64) -> bool {
+pub(crate) fn kick_drift_body(x: &mut Vec3, v: &mut Vec3, q: &mut Quat, l: &mut Vec3, w: &mut Vec3, i: Vec3, n: u32, f: Vec3, t: Vec3, m: f64, h: f64, dt: f64) {
     if is_isotropic(i, n) {
         kick_body(v, l, w, f, t, m, i, *q, h);
-        *q = quat_mul(quat_from_rotvec(scale(*w, dt)), *q);
+        *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
         axpy(x, dt, *v);
-        true
     } else {
         kick_drift_clump(x, v, q, l, w, i, f, t, m, h, dt, half_angle_sin_cos);
-        false
     }
 }
 
@@ -179,7 +171,7 @@ mod tests {
         let mut one = (x, v, q, l, w);
         for k in 0..WIDTH {
             let (x, v, q, l, w) = (&mut one.0[k], &mut one.1[k], &mut one.2[k], &mut one.3[k], &mut one.4[k]);
-            assert!(!kick_drift_body(x, v, q, l, w, inertia[k], 5, f[k], t[k], m[k], h, dt), "a clump's orientation is normalised");
+            kick_drift_body(x, v, q, l, w, inertia[k], 5, f[k], t[k], m[k], h, dt);
         }
         assert!(kick_drift_clumps(&mut x, &mut v, &mut q, &mut l, &mut w, &inertia, &f, &t, &m, h, dt));
         assert!(x == one.0 && v == one.1 && q == one.2 && l == one.3 && w == one.4);

@@ -1029,9 +1029,9 @@ mod tests {
 
     #[test]
     fn every_spheres_orientation_is_normalised_at_every_step() {
-        // Spinning spheres in free flight, grains among them, in parts that end on a sphere
-        // (whose normalisation the refresh leaves till the next body's): each sphere's
-        // orientation is its turns of every step, each normalised, as taken one at a time.
+        // Spinning spheres in free flight, grains among them, in parts that end on a sphere:
+        // each sphere's orientation is its turns of every step, each normalised, as taken one
+        // at a time.
         let (mut sim, grain, props) = wheat_and_steel();
         for k in 0..11 {
             let (p, f) = ([0.01 * k as f64, 0.0, 0.1], k as f64);

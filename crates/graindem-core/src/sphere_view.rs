@@ -31,21 +31,14 @@ pub(crate) struct SphereView {
 /// A sphere's centre in the world frame from its body's pose and its offset in the body frame.
 #[inline]
 pub(crate) fn world_position(centre: Vec3, orient: Quat, offset: Vec3) -> Vec3 {
-    // A single sphere sits at its centre of mass: no rotation to apply.
-    if at_centre(offset) {
+    // A single sphere sits at its centre of mass: no rotation to apply. Compared component by
+    // component: the array comparison had the offset stored to the stack and read back across
+    // two stores, a stall on every clump sphere (14 % of the refresh on a bed of grains).
+    if offset[0] == 0.0 && offset[1] == 0.0 && offset[2] == 0.0 {
         centre
     } else {
         add(centre, rotate(orient, offset))
     }
-}
-
-/// Whether a sphere's offset in its body is zero: its world position is then its body's
-/// centre, whatever the orientation. Compared component by component: the array comparison had
-/// the offset stored to the stack and read back across two stores, a stall on every clump
-/// sphere (14 % of the refresh on a bed of grains).
-#[inline(always)]
-fn at_centre(offset: Vec3) -> bool {
-    offset[0] == 0.0 && offset[1] == 0.0 && offset[2] == 0.0
 }
 
 /// A part's spheres as [`refresh`] moves them with their bodies.
@@ -73,12 +66,6 @@ struct PartSpheres<'a> {
 }
 
 impl PartSpheres<'_> {
-    /// Whether body i is one sphere at its centre, so that moving it needs not its orientation.
-    #[inline(always)]
-    fn lone_at_centre(&self, i: usize) -> bool {
-        self.count[i] == 1 && at_centre(self.offset[self.first[i] as usize])
-    }
-
     /// Body i's spheres moved with it (position `xk`, orientation `qk`, velocity `vk`, spin
     /// `wk`): the copies the body was moved in, not its arrays just written (read back, a value
     /// stalled on its own stores: the quaternion's load cost 17 % of the refresh on a bed of
@@ -167,8 +154,6 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         let started = timed.then(Instant::now);
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
         let mut spheres = PartSpheres { s0, pos: sphere_pos, views: sphere_views, offset, radius, ref_pos, first, count, mass, inertia, material, all, count_changed, lim2, stale: count_changed };
-        // A sphere whose orientation is not yet normalised (see [`kick_drift_body`]).
-        let mut unnormalised = None;
         let mut k = 0;
         while k < x.len() {
             let i = b0 + k;
@@ -190,25 +175,13 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
                 }
             }
             let (mut xk, mut vk, mut qk, mut lk, mut wk) = (x[k], v[k], q[k], l[k], w[k]);
-            let lone = spheres.lone_at_centre(i);
             if let Some(d) = drift {
-                let turned = kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[k], torque[k], mass[i], d.half_kick, d.dt);
-                if turned && !lone {
-                    qk = quat_normalize(qk);
-                }
+                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[k], torque[k], mass[i], d.half_kick, d.dt);
                 (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
-                // The last body's orientation is normalised once this one's is formed.
-                if let Some(p) = unnormalised.take() {
-                    q[p] = quat_normalize(q[p]);
-                }
-                unnormalised = (turned && lone).then_some(k);
             }
             (force[k], torque[k]) = (scale(gravity, mass[i]), ZERO);
             spheres.move_with(i, xk, qk, vk, wk);
             k += 1;
-        }
-        if let Some(p) = unnormalised {
-            q[p] = quat_normalize(q[p]);
         }
         (spheres.stale, started.map_or(Duration::ZERO, |t| t.elapsed()))
     }));
