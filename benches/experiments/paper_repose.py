@@ -2,8 +2,8 @@
 
 python benches/experiments/paper_repose.py [OUT_DIR]   -> wall time, throughput and the result
 """
+import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -12,7 +12,9 @@ from graindem.experiments import run_experiment
 CONFIG = Path(__file__).resolve().parents[2] / "examples/zhoumai22/experiments/repose.toml"
 
 if __name__ == "__main__":
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("runs/bench-repose")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("out_dir", nargs="?", type=Path, default=Path("runs/bench-repose"), help="output folder")
+    out = ap.parse_args().out_dir
     start = time.perf_counter()
     r = run_experiment("repose", CONFIG, seed=0, out_dir=out, progress=True)
     wall = time.perf_counter() - start
