@@ -274,26 +274,18 @@ pub(crate) fn wall_loads<'a>(walls: &mut [Wall], scratch: impl IntoIterator<Item
         w.force = ZERO;
         w.torque = ZERO;
     }
-    // A wall's running sums stay in registers while the loads are its own, and go back to the
+    // A wall's running sums stay in registers over a run of its own loads, and go back to the
     // wall where another's begin: the same additions in the same order. Summed in the walls
     // themselves, each addition waited for the last one's store to be read back (1.8 µs a step
     // on a bed of 500 grains in a box, measured).
-    let mut run: Option<(usize, Vec3, Vec3)> = None;
-    for l in scratch.into_iter().flat_map(|s| &s.loads) {
-        let (wall, force, torque) = match run {
-            Some(r) if r.0 == l.wall as usize => r,
-            other => {
-                if let Some((wall, force, torque)) = other {
-                    (walls[wall].force, walls[wall].torque) = (force, torque);
-                }
-                let w = &walls[l.wall as usize];
-                (l.wall as usize, w.force, w.torque)
-            }
-        };
-        run = Some((wall, add(force, l.force), add(torque, l.torque)));
-    }
-    if let Some((wall, force, torque)) = run {
-        (walls[wall].force, walls[wall].torque) = (force, torque);
+    let mut loads = scratch.into_iter().flat_map(|s| &s.loads).peekable();
+    while let Some(first) = loads.next() {
+        let w = &mut walls[first.wall as usize];
+        let (mut force, mut torque) = (add(w.force, first.force), add(w.torque, first.torque));
+        while let Some(l) = loads.next_if(|l| l.wall == first.wall) {
+            (force, torque) = (add(force, l.force), add(torque, l.torque));
+        }
+        (w.force, w.torque) = (force, torque);
     }
 }
 
