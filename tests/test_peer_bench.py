@@ -12,15 +12,25 @@ import pytest
 
 import graindem as gd
 
-BENCH = Path(__file__).resolve().parents[1] / "benches" / "peer" / "liggghts_bed.py"
+PEER = Path(__file__).resolve().parents[1] / "benches" / "peer"
+BENCH, SCENE = PEER / "liggghts_bed.py", PEER / "peer_scene.py"
+
+
+def load(path: Path):
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("liggghts_bed", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load(BENCH)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load(SCENE)
 
 
 @pytest.mark.parametrize("scene, n", [("spheres", 1000), ("grains", 40)])
@@ -40,8 +50,8 @@ def test_count_decks_settle_then_restore_the_same_scene(bench, tmp_path, scene, 
         assert [line for line in settle.splitlines() if key in line] == [line for line in count.splitlines() if key in line], key
 
 
-def test_graindem_count_runs_a_checkpoint_and_reports_its_contacts(bench, tmp_path):
-    sim, _ = bench.graindem_scene("spheres", 64, 1)
+def test_graindem_count_runs_a_checkpoint_and_reports_its_contacts(bench, scene, tmp_path):
+    sim, _ = scene.graindem_scene("spheres", 64, 1)
     sim.run(steps=6000)   # the lattice has collapsed onto itself: spheres in contact
     sim.save(tmp_path / "settled.ckpt")
     out = subprocess.run([sys.executable, "-c", bench.GRAINDEM_COUNT, str(tmp_path / "settled.ckpt"), "10", "64"],
@@ -61,14 +71,14 @@ def test_the_timed_deck_dumps_its_bed_after_the_windows(bench, tmp_path):
     assert '"%d %.17g %.17g %.17g %.17g"' in deck
 
 
-@pytest.mark.parametrize("scene, n, steps", [("spheres", 64, 6000), ("grains", 40, 100000)])
-def test_the_bed_measure_finds_the_engines_own_contacts(bench, scene, n, steps):
+@pytest.mark.parametrize("kind, n, steps", [("spheres", 64, 6000), ("grains", 40, 100000)])
+def test_the_bed_measure_finds_the_engines_own_contacts(bench, scene, kind, n, steps):
     """bed_contacts, given graindem's spheres, counts the contacts the engine has (on grains: not
     the overlaps of a grain's own spheres) with the same mean overlap."""
-    sim, _ = bench.graindem_scene(scene, n, 1)
+    sim, _ = scene.graindem_scene(kind, n, 1)
     sim.run(steps=steps)
-    centres, radii = bench.sphere_centres(scene, sim)
-    assert len(centres) == (n if scene == "spheres" else 5 * n)
+    centres, radii = scene.sphere_centres(kind, sim)
+    assert len(centres) == (n if kind == "spheres" else 5 * n)
     measured = bench.bed_contacts(centres, radii, float(sim.masses().sum() * 9.81))
     pairs, mean_overlap = sim.contact_statistics()
     assert pairs > 10
@@ -77,18 +87,31 @@ def test_the_bed_measure_finds_the_engines_own_contacts(bench, scene, n, steps):
     assert measured["mean_overlap"] == pytest.approx(mean_overlap, rel=1e-9)
 
 
-def test_the_floor_load_of_a_sphere_at_rest_is_its_weight(bench):
+def test_the_floor_load_of_a_sphere_at_rest_is_its_weight(bench, scene):
     """One sphere come to rest on the floor: the Hertz force of its overlap carries its weight
     (the dashpot has nothing left to add: its speed has decayed by ~e^-40)."""
-    wheat = gd.Material("wheat", bench.RHO, bench.G, bench.NU)
+    wheat = gd.Material("wheat", scene.RHO, scene.G, scene.NU)
     sim = gd.Simulation(gravity=(0, 0, -9.81))
-    sim.set_interaction(wheat, wheat, restitution=bench.E_REST, friction=bench.MU)
+    sim.set_interaction(wheat, wheat, restitution=scene.E_REST, friction=scene.MU)
     sim.add_plane((0, 0, 0), (0, 0, 1), wheat)
-    sim.add_sphere((0, 0, bench.R), bench.R, wheat)
-    sim.dt = bench.rayleigh_dt()
+    sim.add_sphere((0, 0, scene.R), scene.R, wheat)
+    sim.dt = scene.rayleigh_dt()
     sim.run(duration=0.05)
-    measured = bench.bed_contacts(sim.positions(), np.full(1, bench.R), float(sim.masses()[0] * 9.81))
+    measured = bench.bed_contacts(sim.positions(), np.full(1, scene.R), float(sim.masses()[0] * 9.81))
     assert measured["floor_load_over_weight"] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_a_bed_not_yet_formed_is_refused_by_name(bench, scene):
+    """Spheres still apart after settling give no contacts to compare (the differences would
+    divide by zero): the script says whose bed has not formed and which option settles longer."""
+    apart = np.column_stack([np.arange(4) * 4 * scene.R, np.zeros(4), np.full(4, 3 * scene.R), np.full(4, scene.R)])
+    touching = apart.copy()
+    touching[:, 0] = np.arange(4) * 1.99 * scene.R
+    g = {"weight": 1.0, "contacts_per_sphere": 1.5}
+    with pytest.raises(SystemExit, match="LIGGGHTS' spheres touch none of each other.*--settle"):
+        bench.measure_beds({}, dict(g), touching, apart)
+    with pytest.raises(SystemExit, match="graindem's spheres touch none"):
+        bench.measure_beds({}, dict(g), apart, touching)
 
 
 def test_liggghts_waits_for_its_turns(bench, tmp_path):
@@ -109,13 +132,16 @@ def test_liggghts_waits_for_its_turns(bench, tmp_path):
         assert proc.wait(timeout=5) == 0
 
 
-def test_the_timed_child_loads_neither_pandas_nor_scipy():
-    # The child's peak memory is graindem's row of the table. The script and the grain geometry
-    # it takes from graindem.experiments read units through graindem.lab, which once loaded
-    # every lab reduction with it: pandas and SciPy, 100 MB charged to the engine.
+def test_the_timed_child_loads_only_what_running_the_bed_needs():
+    # The child's peak memory is graindem's row of the table. The grain geometry it takes from
+    # graindem.experiments reads units through graindem.lab, which once loaded every lab
+    # reduction with it: pandas and SciPy, 100 MB charged to the engine. The harness's own
+    # modules (subprocesses, threads, argument parsing) added ~3 MB while the child was the
+    # harness script itself.
     probe = ("import runpy, sys; runpy.run_path(sys.argv[1], run_name='probe'); "
-             "print(sorted({m.split('.')[0] for m in sys.modules} & {'pandas', 'scipy', 'matplotlib', 'statsmodels'}))")
-    out = subprocess.run([sys.executable, "-c", probe, str(BENCH)], capture_output=True, text=True, check=True)
+             "print(sorted({m.split('.')[0] for m in sys.modules} & {'pandas', 'scipy', 'matplotlib', 'statsmodels', "
+             "'subprocess', 'concurrent', 'argparse', 'tempfile', 'shutil', 'threading'}))")
+    out = subprocess.run([sys.executable, "-c", probe, str(SCENE)], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
