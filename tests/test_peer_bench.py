@@ -163,3 +163,12 @@ def test_bad_counts_are_refused_by_name(args, named):
     out = subprocess.run([sys.executable, str(BENCH), *args], capture_output=True, text=True, check=False)
     assert out.returncode == 2, out.stderr
     assert f"argument {named}" in out.stderr and repr(args[1]) in out.stderr and "must be an integer >=" in out.stderr, out.stderr
+
+
+def test_progress_goes_to_stderr_with_the_time_since_the_start(bench, capsys):
+    # A long run (50 000 spheres: ~12 min) says each phase as it begins; the table on stdout
+    # stays only the table.
+    bench.progress("round 1 of 3: LIGGGHTS on one core, 2000 steps")
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert re.fullmatch(r"\[ +\d+ s\] round 1 of 3: LIGGGHTS on one core, 2000 steps\n", err), err

@@ -78,6 +78,19 @@ def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
     return found.group(1).strip() if found else "unknown CPU"
 
 
+def scene_label(scene: str, n: int) -> str:
+    return f"{n} spheres" if scene == "spheres" else f"{n} grains x {GRAIN[3]} spheres"
+
+
+STARTED = time.monotonic()
+
+
+def progress(what: str) -> None:
+    """A line on stderr as each phase of a long run begins, with the seconds since the start
+    (the table on stdout stays as it is)."""
+    print(f"[{time.monotonic() - STARTED:7.0f} s] {what}", file=sys.stderr, flush=True)
+
+
 def ensure_tool(name: str) -> str:
     """The path of a Debian-packaged program (liggghts, valgrind), installed if absent."""
     exe = shutil.which(name)
@@ -231,6 +244,7 @@ def liggghts_result(d: Path, out: subprocess.CompletedProcess | None, rss: float
 
 def run_liggghts(exe: str, scene: str, n: int, settle: int, steps: int, ranks: int, repeat: int) -> dict:
     """One LIGGGHTS run on its own: settle, then `repeat` timed windows of `steps` steps."""
+    progress(f"{scene_label(scene, n)}: LIGGGHTS on {ranks} MPI ranks on its own ({settle} steps to settle, then {repeat} windows)")
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         liggghts_deck(d, scene, n, settle, steps, repeat, turns=False)
@@ -288,12 +302,15 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
         liggghts_deck(d, scene, n, settle, steps, repeat, turns=True)
         lig = Child(liggghts_command(exe, 1), cwd=d)
         gd_child = Child([sys.executable, str(Path(__file__).resolve().parent / "peer_scene.py"), scene, str(n), str(settle), str(steps), str(repeat), str(d)])
+        progress(f"{scene_label(scene, n)}: LIGGGHTS and graindem settling side by side ({settle} steps, one core each)")
         for settled in ("settled", "settled_g"):
             wait_for(d / settled, [lig, gd_child])
         g_turn = 0
         for k in range(1, repeat + 1):
             turns = ["lig", 1, 2] if k % 2 else [2, 1, "lig"]
             for who in turns:
+                progress(f"round {k} of {repeat}: " + ("LIGGGHTS on one core" if who == "lig" else f"graindem on {who} thread{'s' * (who > 1)}")
+                         + f", {steps} steps")
                 if who == "lig":
                     (d / f"go_{k}").touch()
                     wait_for(d / f"done_{k}", [lig, gd_child])
@@ -370,7 +387,7 @@ def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) ->
     if shutil.which("mpirun"):
         rows.append(("LIGGGHTS 3.8 (MPI)", 2, run_liggghts(exe, scene, n, settle, steps, 2, repeat)))
     rows += [("graindem", 1, g1), ("graindem", 2, g2)]
-    label = f"{n} spheres" if scene == "spheres" else f"{n} grains x {GRAIN[3]} spheres"
+    label = scene_label(scene, n)
     print(f"\n{label}: {settle} steps to settle, then {repeat} rounds of timed windows of {steps} steps "
           f"(LIGGGHTS on one core and graindem in turns); the best window and the slowest")
     print(f"{'code':<22}{'ranks/threads':>14}{'sphere-steps/s':>16}{'slowest':>11}{'contacts/sphere':>17}{'bed height mm':>15}{'peak RSS MB':>13}")
@@ -447,6 +464,7 @@ def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> 
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         liggghts_count_decks(d, scene, n, settle)
+        progress(f"{scene_label(scene, n)}: LIGGGHTS and graindem settling side by side at full speed ({settle} steps)")
         lig = Child(liggghts_command(exe, 1), cwd=d)
         sim, floor = graindem_scene(scene, n, 1)
         sim.run(steps=settle)
@@ -459,12 +477,13 @@ def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> 
                 for k in (steps, 3 * steps)}
         runs.update({("graindem", k): [sys.executable, "-c", GRAINDEM_COUNT, str(d / "settled.ckpt"), str(k), str(spheres)]
                      for k in (steps, 3 * steps)})
+        progress(f"counting under callgrind, two runs at a time: {steps} and {3 * steps} steps of each code")
         with ThreadPoolExecutor(max_workers=2) as pool:
             counted = dict(zip(runs, pool.map(lambda cmd: callgrind_count(cmd, d), runs.values())))
         contacts = {"LIGGGHTS 3.8": liggghts_result(d, None, None, f"log.count{3 * steps}")["contacts_per_sphere"],
                     "graindem": float(counted[("graindem", 3 * steps)][1].split()[-1])}
     per = {code: (counted[(code, 3 * steps)][0] - counted[(code, steps)][0]) / (2 * steps * spheres) for code in contacts}
-    label = f"{n} spheres" if scene == "spheres" else f"{n} grains x {GRAIN[3]} spheres"
+    label = scene_label(scene, n)
     print(f"\n{label}: {settle} steps to settle, then instructions counted by callgrind on one core from step "
           f"{steps} to {3 * steps} after the restore")
     print(f"{'code':<22}{'instructions/sphere-step':>26}{'contacts/sphere':>17}")
