@@ -64,9 +64,11 @@ from pathlib import Path
 import numpy as np
 
 # The bed lives beside this script (also when it is loaded by its path, as the tests do).
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 from peer_scene import (E_REST, G, GRAIN, MU, MU_R, NU, POLL, R, RHO, SKIN, grain_box, grain_clump, grain_dt,
                         graindem_bed, graindem_scene, lattice, peak_rss_mb, rayleigh_dt)
+
 
 def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
     """The processor's model name, or "unknown CPU": the table names it because the ratios
@@ -301,7 +303,7 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
         d = Path(d)
         liggghts_deck(d, scene, n, settle, steps, repeat, turns=True)
         lig = Child(liggghts_command(exe, 1), cwd=d)
-        gd_child = Child([sys.executable, str(Path(__file__).resolve().parent / "peer_scene.py"), scene, str(n), str(settle), str(steps), str(repeat), str(d)])
+        gd_child = Child([sys.executable, str(HERE / "peer_scene.py"), scene, str(n), str(settle), str(steps), str(repeat), str(d)])
         progress(f"{scene_label(scene, n)}: LIGGGHTS and graindem settling side by side ({settle} steps, one core each)")
         for settled in ("settled", "settled_g"):
             wait_for(d / settled, [lig, gd_child])
