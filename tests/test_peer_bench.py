@@ -137,10 +137,12 @@ def test_the_timed_child_loads_only_what_running_the_bed_needs():
     # graindem.experiments reads units through graindem.lab, which once loaded every lab
     # reduction with it: pandas and SciPy, 100 MB charged to the engine. The harness's own
     # modules (subprocesses, threads, argument parsing) added ~3 MB while the child was the
-    # harness script itself.
-    probe = ("import runpy, sys; runpy.run_path(sys.argv[1], run_name='probe'); "
-             "print(sorted({m.split('.')[0] for m in sys.modules} & {'pandas', 'scipy', 'matplotlib', 'statsmodels', "
-             "'subprocess', 'concurrent', 'argparse', 'tempfile', 'shutil', 'threading'}))")
+    # harness script itself. Only what the child adds counts: an interpreter may load some of these
+    # before any code of ours runs (a site .pth that patches certificates loads tempfile, shutil
+    # and threading on some machines).
+    probe = ("import runpy, sys; before = set(sys.modules); runpy.run_path(sys.argv[1], run_name='probe'); "
+             "print(sorted({m.split('.')[0] for m in set(sys.modules) - before} & {'pandas', 'scipy', 'matplotlib', "
+             "'statsmodels', 'subprocess', 'concurrent', 'argparse', 'tempfile', 'shutil', 'threading'}))")
     out = subprocess.run([sys.executable, "-c", probe, str(SCENE)], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
