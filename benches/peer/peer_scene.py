@@ -73,6 +73,7 @@ def peak_rss_mb(pid: int) -> float:
 # ran 5-10 % slower beside looks every 20 ms).
 POLL = 0.1
 
+
 def graindem_scene(scene: str, n: int, threads: int):
     wheat = gd.Material("wheat", RHO, G, NU)
     sim = gd.Simulation(gravity=(0, 0, -9.81), seed=1)
@@ -84,7 +85,7 @@ def graindem_scene(scene: str, n: int, threads: int):
             sim.add_sphere(p, R, wheat)
         sim.dt = rayleigh_dt()
     else:
-        side, w, fill, h = grain_box(n)
+        side, w, _, h = grain_box(n)   # the fill height bounds LIGGGHTS' insertion region
         clump, cell = grain_clump(), GRAIN_CELL
         rng = np.random.default_rng(1)
         for k in range(n):
