@@ -69,6 +69,8 @@ class Simulation:
         of its centre of mass (m); `orientation`: quaternion (w, x, y, z) clump frame to world;
         `props`: its mass properties per unit density, as `clump_mass_properties` gives them.
         Returns its id."""
+    def remove_bodies(self, ids: list[int]) -> float:
+        """Take the bodies out of the run; returns their total mass (kg)."""
     def set_body_state(
         self,
         id: int,

@@ -152,6 +152,12 @@ class Simulation:
         self._core.set_body_state(int(body_id), conv("position", position), conv("velocity", velocity),
                                   conv("angular_velocity", angular_velocity))
 
+    def remove_bodies(self, ids) -> float:
+        """Take the bodies out of the run (product leaving through an outlet); returns their
+        total mass (kg). The others keep their state and contact histories; an id not in the run
+        is refused (ValueError naming it) and nothing is removed."""
+        return self._core.remove_bodies([int(i) for i in np.atleast_1d(ids)])
+
     # -- walls --
     def add_plane(self, point, normal, material: Material) -> Wall:
         """Infinite one-sided plane; particles stay on the side `normal` points to."""

@@ -379,6 +379,31 @@ impl Simulation {
         Ok(())
     }
 
+    /// Take the bodies `ids` out of the run (product leaving a mill through its outlet); returns
+    /// their total mass (kg). The other bodies keep their state and their contacts' histories.
+    /// An id not in the run is refused, and nothing is removed.
+    pub fn remove_bodies(&mut self, ids: &[u64]) -> Result<f64, SimError> {
+        let wanted: std::collections::HashSet<u64> = ids.iter().copied().collect();
+        let b = &self.particles.bodies;
+        let keep: Vec<usize> = (0..b.len()).filter(|&i| !wanted.contains(&b.id[i])).collect();
+        if b.len() - keep.len() != wanted.len() {
+            let present: std::collections::HashSet<u64> = b.id.iter().copied().collect();
+            let missing = ids.iter().find(|id| !present.contains(id)).expect("a wanted id is missing");
+            return Err(SimError::InvalidInput(format!("remove_bodies: no body with id {missing} is in the run ({} bodies)", b.len())));
+        }
+        if wanted.is_empty() {
+            return Ok(0.0);
+        }
+        let mass = (0..b.len()).filter(|&i| wanted.contains(&b.id[i])).map(|i| b.mass[i]).sum();
+        let map = self.apply_order(&keep);
+        let s = &self.particles.spheres;
+        // Built now with the index map, the list carries the remaining pairs' histories.
+        self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
+        self.rebuild_requested = true;
+        self.forces_valid = false;
+        Ok(mass)
+    }
+
     pub fn body_index(&self, id: u64) -> Option<usize> {
         // Bodies are kept sorted only spatially, so look the id up; ids are unique.
         self.particles.bodies.id.iter().position(|&x| x == id)
@@ -891,6 +916,52 @@ mod tests {
         sim.add_wall(WallShape::Box(BoxInside { lo: ZERO, hi: [0.021, 0.021, 0.05], open: [false; 6] }), w).unwrap();
         sim.pieces = LoopPieces { pairs: 16, items: 16 };
         sim
+    }
+
+    /// Each sphere's key that survives a reorder (its body's id and its place in the body), with
+    /// the tangential histories of its pairs and its wall contacts' histories.
+    fn histories(sim: &Simulation) -> (std::collections::BTreeMap<((u64, u32), (u64, u32)), Vec3>, std::collections::BTreeMap<(u64, u32), Vec<(u32, Vec3)>>) {
+        let (b, s, nl) = (&sim.particles.bodies, &sim.particles.spheres, &sim.nlist);
+        let key = |k: usize| {
+            let i = s.body[k] as usize;
+            (b.id[i], k as u32 - b.first[i])
+        };
+        let pairs = (0..nl.len()).filter(|&e| nl.history[e].tangential != ZERO).map(|e| ((key(nl.owner[e] as usize), key(nl.partner[e] as usize)), nl.history[e].tangential)).collect();
+        let walls = (0..s.pos.len()).filter(|&k| !sim.wall_contacts[k].is_empty()).map(|k| (key(k), sim.wall_contacts[k].iter().map(|c| (c.wall, c.history.tangential)).collect())).collect();
+        (pairs, walls)
+    }
+
+    #[test]
+    fn removed_bodies_leave_the_others_with_their_contact_histories() {
+        // Grains and spheres settling in a box, mid-way: many pairs and wall contacts carry a
+        // tangential displacement. Taking out every fifth body keeps each other pair's and wall
+        // contact's history as it was, and drops those of the removed bodies.
+        let mut sim = falling_grains(|k| k % 2 == 0);
+        let steps = (0.12 / sim.dt()) as u64;
+        sim.run(steps, |_, _| true).unwrap();
+        let (pairs, walls) = histories(&sim);
+        let b = &sim.particles.bodies;
+        let gone: Vec<u64> = b.id.iter().copied().filter(|id| id % 5 == 0).collect();
+        let mass: f64 = (0..b.len()).filter(|&i| b.id[i] % 5 == 0).map(|i| b.mass[i]).sum();
+        let n = b.len();
+        assert_eq!(sim.remove_bodies(&gone).unwrap(), mass);
+        assert_eq!(sim.particles.bodies.len(), n - gone.len());
+        assert!(sim.particles.bodies.id.iter().all(|id| id % 5 != 0));
+        let kept = |id: u64| id % 5 != 0;
+        let expected_pairs: std::collections::BTreeMap<_, _> = pairs.iter().filter(|(k, _)| kept(k.0 .0) && kept(k.1 .0)).map(|(k, v)| (*k, *v)).collect();
+        let expected_walls: std::collections::BTreeMap<_, _> = walls.iter().filter(|(k, _)| kept(k.0)).map(|(k, v)| (*k, v.clone())).collect();
+        assert!(expected_pairs.len() > 5 && expected_pairs.len() < pairs.len(), "{} of {} pairs with a history kept", expected_pairs.len(), pairs.len());
+        assert!(!expected_walls.is_empty() && expected_walls.len() < walls.len());
+        let (after_pairs, after_walls) = histories(&sim);
+        assert_eq!(after_pairs, expected_pairs);
+        assert_eq!(after_walls, expected_walls);
+        sim.run(100, |_, _| true).unwrap();
+        // An id not in the run: refused by number, nothing removed.
+        let n = sim.particles.bodies.len();
+        let err = sim.remove_bodies(&[1, 5]).unwrap_err().to_string();
+        assert!(err.contains("id 5"), "{err}");
+        assert_eq!(sim.particles.bodies.len(), n);
+        assert_eq!(sim.remove_bodies(&[]).unwrap(), 0.0);
     }
 
     #[test]

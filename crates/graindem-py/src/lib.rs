@@ -468,6 +468,11 @@ impl PySimulation {
         self.sim.set_body_state(i, position, velocity, angular_velocity).map_err(to_py)
     }
 
+    /// Takes the bodies out of the run; returns their total mass (kg).
+    fn remove_bodies(&mut self, ids: Vec<u64>) -> PyResult<f64> {
+        self.sim.remove_bodies(&ids).map_err(to_py)
+    }
+
     #[pyo3(signature = (directory, interval, prefix="graindem", plane_size=0.1))]
     fn enable_vtk(&mut self, directory: PathBuf, interval: u64, prefix: &str, plane_size: f64) -> PyResult<()> {
         self.sim.vtk = Some(VtkOutput::new(directory, prefix, interval, plane_size).map_err(to_py)?);
