@@ -1,5 +1,6 @@
 """Virtual lab tests (paper sections 2.5.2, 2.6 and 3.3): angle of repose, uniaxial
-compression and drop-weight impact, each driven by a TOML config with units.
+compression and drop-weight impact, and the roller mill they calibrate for (section 4.3),
+each driven by a TOML config with units.
 
 `run_experiment` is the one entry point; `graindem run KIND CONFIG.toml` calls it.
 """
@@ -10,13 +11,15 @@ from pathlib import Path
 __all__ = ["KINDS", "run_experiment"]
 
 # kind -> module under graindem.experiments holding `run(config, seed, folder, progress)`
-KINDS = {"repose": "repose", "compression": "compression", "drop_weight": "drop_weight"}
+KINDS = {"repose": "repose", "compression": "compression", "drop_weight": "drop_weight",
+         "roller_mill": "roller_mill"}
 
 
 def run_experiment(kind: str, config, seed: int = 0, out_dir=None, progress: bool = False) -> dict:
     """Run one virtual experiment and return its result as a JSON-serialisable dict.
 
-    kind: "repose" | "compression" | "drop_weight" ("drop-weight" is accepted too).
+    kind: "repose" | "compression" | "drop_weight" | "roller_mill" ("drop-weight",
+        "roller-mill" are accepted too).
     config: a dict (parsed TOML; quantities may be strings with units, "6.35 mm") or the path
         of a TOML file. The key "quick" (true, or a scale in (0, 1]) makes a small fast run.
     seed: any integer; it sets the packing, orientations and sampled fracture energies.
@@ -32,6 +35,9 @@ def run_experiment(kind: str, config, seed: int = 0, out_dir=None, progress: boo
         curve ([displacement_mm, force_N] pairs) and, with an experimental curve, the comparison.
       drop_weight: impacts_to_fracture (per grain, None if unbroken), breakage_probability
         (over impact number), impact_energy_J_per_kg (Eq 13-14), absorbed_J_per_kg.
+      roller_mill: feed and product size distributions (feed_passing, product_passing at
+        sieves_mm; product_d50_mm), broken_fraction, roll forces, drive_energy_J,
+        specific_energy_kWh_per_t, and the mass balance (product, fines, hold-up).
 
     Raises ValueError naming the field on a bad config and graindem.SimulationError when the
     engine stops a run as unstable.

@@ -39,17 +39,26 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
               progress: bool = False, label: str = "run") -> bool:
     """Run for up to `duration` s; every `interval` s call sample(sim), then stop(sim).
 
-    Runs in chunks of `interval` steps, each one engine call, and reads the simulation between
-    them. Returns True when stop() ended it."""
-    every = max(1, int(round(interval / sim.dt)))
-    total = max(1, int(round(duration / sim.dt)))
+    Runs in chunks of `interval`, each one engine call, and reads the simulation between them.
+    The chunks are counted in the current time step: breakage makes it shorter (it follows the
+    smallest fragment), and a run counted in the steps of its start would end early. Returns
+    True when stop() ended it."""
+    start = sim.time
+    end = start + duration
+    total = max(1, int(round(duration / sim.dt)))   # for the progress bar, in the first step
     bar = Progress(total, label) if progress else None
-    done = 0
+    ran = False
     try:
-        while done < total:
+        while True:
+            left = int(round((end - sim.time) / sim.dt))
+            if left < 1 and ran:
+                return False
             _follow_core_share(sim)
-            done += sim.run(steps=min(every, total - done))
+            every = max(1, int(round(interval / sim.dt)))
+            sim.run(steps=min(every, max(1, left)))
+            ran = True
             if bar is not None:
+                done = min(total, int(round(total * (sim.time - start) / duration)))
                 bar.update(done, f"t = {sim.time:.4g} s, kinetic energy {sim.kinetic_energy():.3g} J")
             if sample is not None:
                 sample(sim)
@@ -58,7 +67,6 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
     finally:
         if bar is not None:
             bar.close()
-    return False
 
 
 def _follow_core_share(sim: gd.Simulation) -> None:

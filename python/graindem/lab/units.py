@@ -24,18 +24,19 @@ _UNITS: dict[str, tuple[float, tuple[int, int, int, int]]] = {
     "Pa": (1.0, (-1, 1, -2, 0)), "kPa": (1e3, (-1, 1, -2, 0)), "MPa": (1e6, (-1, 1, -2, 0)),
     "GPa": (1e9, (-1, 1, -2, 0)),
     "%": (1e-2, _NONE), "1": (1.0, _NONE),
+    "rev": (2.0 * math.pi, _A), "rpm": (2.0 * math.pi / 60.0, (0, 0, -1, 1)),
 }
 
 DIMENSIONS: dict[str, tuple[int, int, int, int]] = {
     "length": _L, "mass": _M, "time": _T, "angle": _A, "dimensionless": _NONE,
     "speed": (1, 0, -1, 0), "acceleration": (1, 0, -2, 0), "force": (1, 1, -2, 0),
     "energy": (2, 1, -2, 0), "specific_energy": (2, 0, -2, 0), "pressure": (-1, 1, -2, 0),
-    "density": (-3, 1, 0, 0),
+    "density": (-3, 1, 0, 0), "angular_speed": (0, 0, -1, 1), "mass_flow": (0, 1, -1, 0),
 }
 
 _EXAMPLE_UNIT = {"length": "mm", "mass": "g", "time": "s", "angle": "deg", "speed": "mm/min",
                  "acceleration": "m/s^2", "force": "N", "energy": "mJ", "specific_energy": "J/kg",
-                 "pressure": "Pa", "density": "kg/m^3"}
+                 "pressure": "Pa", "density": "kg/m^3", "angular_speed": "rpm", "mass_flow": "kg/h"}
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _QUANTITY = re.compile(rf"^\s*({_NUMBER})\s*(.*?)\s*$")
