@@ -133,3 +133,23 @@ def test_bad_mill_settings_are_refused_by_name(field, value, message):
     cfg["mill"][field] = value
     with pytest.raises(ValueError, match=message):
         run_experiment("roller_mill", cfg)
+
+
+def test_run_until_covers_its_duration_when_the_time_step_shrinks():
+    # A smaller sphere added after the first chunk (as breakage adds fragments) shortens the
+    # default time step ~10x; the run still covers the whole duration, to within a step.
+    from graindem.experiments.running import run_until
+
+    wheat = gd.Material("wheat", 1300.0, 6.484e7, 0.42)
+    sim = gd.Simulation(gravity=(0.0, 0.0, 0.0), seed=1)
+    sim.set_interaction(wheat, wheat, restitution=0.5, friction=0.3)
+    sim.add_sphere((0.0, 0.0, 0.0), 2e-3, wheat)
+    first_dt = sim.dt
+
+    def shrink(s):
+        if s.count == 1:
+            s.add_sphere((0.1, 0.0, 0.0), 0.2e-3, wheat)
+
+    run_until(sim, 2000 * first_dt, 100 * first_dt, sample=shrink)
+    assert sim.dt < 0.2 * first_dt
+    assert sim.time == pytest.approx(2000 * first_dt, abs=sim.dt)

@@ -13,7 +13,7 @@ EXPECTED = {
     "contact": [], "design": ["design_fit.png"], "surface": ["rsm_contours.png"], "solution": [],
     "verification": ["verification.png"], "fracture": ["fracture_probability.png"],
     "size_effect": ["size_effect.png"], "damage": ["damage_fit.png"], "compression": ["compression_curves.png"],
-    "reproduction": [], "provenance": [],
+    "milling": ["milling_sizes.png"], "reproduction": [], "provenance": [],
 }
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -72,8 +72,8 @@ def test_every_section_and_figure_is_present(report):
         for src in html.sections[sid]["images"]:
             assert src.startswith("data:image/png;base64,")
             assert base64.b64decode(src.split(",", 1)[1])[:8] == PNG_MAGIC
-    for sid in ("contact", "design", "surface", "solution", "verification", "compression", "reproduction",
-                "provenance"):
+    for sid in ("contact", "design", "surface", "solution", "verification", "compression", "milling",
+                "reproduction", "provenance"):
         assert html.sections[sid]["tables"] >= 1, sid
 
 
@@ -101,7 +101,8 @@ def test_json_and_png_files(report):
     data = json.loads((out / "report.json").read_text())
     assert data["sections"] == list(EXPECTED)
     assert data["provenance"]["quick"] is True and data["provenance"]["seed"] == 2024
-    assert set(data["provenance"]["stages"]) == {"lab", "doe", "rsm", "solve", "verify", "tavares", "compression"}
+    assert set(data["provenance"]["stages"]) == {"lab", "doe", "rsm", "solve", "verify", "tavares", "compression",
+                                                   "mill"}
     for sid, files in EXPECTED.items():
         paths = data["figures"][sid]
         assert [p.rsplit("/", 1)[-1] for p in paths] == files

@@ -3,6 +3,7 @@ virtual lab tests so every stage runs in seconds."""
 import json
 import math
 import shutil
+import sqlite3
 from pathlib import Path
 
 import cloudpickle
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 import graindem as gd
+from graindem.experiments import run_experiment
 from graindem.experiments.physics import read_physics
 from graindem.study import STAGE_NAMES, curve_agreement, run_study_file
 
@@ -23,6 +25,7 @@ def tiny_lab(kind, config, seed):
     repose: a sphere thrown at 45° onto a wheat floor; restitution, friction and rolling friction
     of the wheat-wheat contact set how far it gets in 0.4 s; the seed varies the throw by 0.5 %.
     compression: a sphere squeezed between two iron plates, elastic (Hertz) to 2 % of its radius.
+    roller_mill: the milling experiment itself, with two grains.
     """
     phys = read_physics(config)
     sim = gd.Simulation(gravity=(0, 0, -9.81), seed=seed)
@@ -54,7 +57,9 @@ def tiny_lab(kind, config, seed):
                     "curve": curve.tolist()}
         return {"broken": True, "peak_force_N": float(curve[:, 1].max()), "fracture_energy_mJ": energy,
                 "fracture_displacement_mm": float(curve[-1, 0]), "curve": curve.tolist()}
-    raise ValueError(f"kind = {kind!r}; allowed: repose, compression")
+    if kind == "roller_mill":   # the real milling run, two grains of it
+        return run_experiment("roller_mill", {**config, "quick": False, "mill": {**config["mill"], "grains": 2}}, seed)
+    raise ValueError(f"kind = {kind!r}; allowed: repose, compression, roller_mill")
 
 
 cloudpickle.register_pickle_by_value(__import__(__name__))
@@ -163,6 +168,21 @@ def test_only_one_stage(quick_study, tmp_path):
         run_study_file(path, only="doe", quick=True, out=tmp_path / "empty", runner=tiny_lab, progress=False)
     with pytest.raises(ValueError, match="--only 'fit'; allowed: lab, doe"):
         run_study_file(path, only="fit", quick=True, out=out, runner=tiny_lab, progress=False)
+
+
+def test_the_mill_runs_the_calibrated_wheat(quick_study):
+    """The milling runs take the solved grain-grain contact, the lab's wheat-iron contact and the
+    fitted Tavares parameters: the ones stored with the run are those of the stages before."""
+    _, out, _ = quick_study
+    mill = record(out, "mill")["result"]
+    assert mill["finished"] == 1 and mill["runs"][0]["grains_fed"] == 2
+    with sqlite3.connect(out / "runs.sqlite") as db:
+        (params,) = db.execute("SELECT params FROM runs WHERE kind = 'roller_mill'").fetchone()
+    params = json.loads(params)
+    assert params["contact"]["wheat_wheat"] == record(out, "solve")["result"]["wheat_wheat"]
+    assert params["contact"]["wheat_wall"] == record(out, "lab")["result"]["wheat_wall"]
+    assert params["wheat"]["tavares"] == record(out, "tavares")["result"]["engine_parameters"]
+    assert params["mill"]["gap"] == "1.75 mm"
 
 
 def test_compression_matches_hertz(quick_study):

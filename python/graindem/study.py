@@ -8,6 +8,7 @@ Stages, in order (each runnable alone with --only; one whose inputs are unchange
   verify       replicate repose runs at the solution against the measured angle
   tavares      breakage parameters: fracture energy per class, size effect, damage, t10
   compression  virtual compression tests against the experimental figures
+  mill         roller milling with the calibrated wheat: product sizes, roll forces, energy
   report       report.html, report.json and PNG figures
 
 Each stage writes stages/<name>.json under the output folder with the hash of its inputs (its
@@ -372,6 +373,35 @@ def _compression(ctx: StudyContext) -> dict:
             "experimental_curve": exp.to_dict(orient="list")}
 
 
+# What the study keeps of each milling run.
+MILL_KEYS = ("grains_fed", "broken_fraction", "feed_d50_mm", "product_d50_mm", "product_d90_mm", "reduction_ratio",
+             "fines_kg", "mean_force_fast_N", "peak_force_N", "specific_energy_kWh_per_t", "emptied", "stopped_by",
+             "mass_balance_kg", "product_passing")
+
+
+def _mill(ctx: StudyContext) -> dict:
+    """Roller milling (section 4.3) with the calibrated wheat: the solved grain-grain contact,
+    the lab's wheat-iron contact and the fitted Tavares parameters."""
+    n = ctx.value("mill", "replicates", int, 1, 100)
+    breakage = ctx.stage_result("tavares")["engine_parameters"]
+    cfg = ctx.experiment_config("mill", ctx.stage_result("solve")["wheat_wheat"], breakage)
+    records = ctx.campaign([RunSpec("roller_mill", cfg, ctx.seed + i) for i in range(n)], "mill")
+    runs = [{"seed": r.seed, "status": r.status, "error": r.error, "run_key": r.key,
+             **({k: r.result.get(k) for k in MILL_KEYS} if r.ok else {})} for r in records]
+    ok = [r.result for r in records if r.ok]
+    summary = {}
+    for key in ("broken_fraction", "product_d50_mm", "reduction_ratio", "specific_energy_kWh_per_t", "mean_force_fast_N"):
+        values = np.array([x[key] for x in ok if x.get(key) is not None], dtype=float)
+        summary[key] = {"mean": float(values.mean()) if values.size else None,
+                        "sd": float(values.std(ddof=1)) if values.size > 1 else None, "n": int(values.size)}
+    first = ok[0] if ok else {}
+    return {"runs": runs, "summary": summary, "finished": len(ok),
+            "completed": sum(1 for x in ok if x["stopped_by"] is None and x["emptied"]),
+            "sieves_mm": first.get("sieves_mm"), "feed_passing": first.get("feed_passing"),
+            "settings": {k: first.get(k) for k in ("roll_surface_speed_fast_m_per_s", "roll_surface_speed_slow_m_per_s",
+                                                   "nip_angle_mean_grain_deg", "time_step_s")}}
+
+
 def _report(ctx: StudyContext) -> dict:
     from graindem.report import write_report
 
@@ -396,7 +426,8 @@ STAGES = (
     Stage("tavares", _tavares, ("lab",), ("tavares",)),
     Stage("compression", _compression, ("lab", "solve", "tavares"),
           ("study", "compression", "wheat", "wall"), campaign=True),
-    Stage("report", _report, ("lab", "doe", "rsm", "solve", "verify", "tavares", "compression"), ("study",)),
+    Stage("mill", _mill, ("lab", "solve", "tavares"), ("study", "mill", "wheat", "wall"), campaign=True),
+    Stage("report", _report, ("lab", "doe", "rsm", "solve", "verify", "tavares", "compression", "mill"), ("study",)),
 )
 STAGE_NAMES = tuple(s.name for s in STAGES)
 

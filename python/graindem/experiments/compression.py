@@ -20,9 +20,8 @@ import numpy as np
 
 import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
-from graindem.experiments.grains import GrainFactory
-from graindem.experiments.physics import SECTIONS, read_physics
-from graindem.experiments.running import read_output, run_until, setup_output
+from graindem.experiments.physics import SECTIONS
+from graindem.experiments.running import run_until, setup_output, start_run
 from graindem.lab.compression import CURVE_COLUMNS, fracture_energy, fracture_point
 from graindem.lab.readers import read_table
 
@@ -135,17 +134,9 @@ def _figure(disp, force, metrics, experiment):
 
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
     p = _read(config)
-    physics = read_physics(config)
-    factory = GrainFactory(config)
-    output = read_output(config)
     cmp = read_section(config, "compare", COMPARE_FIELDS)
     experiment = _experimental_curve(cmp) if cmp["curve"] is not None else None
-    if folder is not None:
-        folder.record_parameters({"compression": p, "grains": factory.cfg, "compare": cmp, "output": output,
-                                  "wheat": physics.wheat, "wall": physics.wall, "wheat_wall": physics.wheat_wall})
-    rng = np.random.default_rng(seed)
-    sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=seed)
-    physics.apply(sim)
+    physics, factory, output, rng, sim = start_run(config, seed, folder, "compression", p, compare=cmp)
     grain = factory.next(rng)
     gid = grain.add(sim, (0.0, 0.0, grain.half_thickness), physics.wheat)
     created = float(sim.masses().sum())

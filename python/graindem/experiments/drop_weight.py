@@ -17,9 +17,8 @@ import numpy as np
 
 import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
-from graindem.experiments.grains import GrainFactory
-from graindem.experiments.physics import SECTIONS, read_physics
-from graindem.experiments.running import read_output, run_until, setup_output
+from graindem.experiments.physics import SECTIONS
+from graindem.experiments.running import run_until, setup_output, start_run
 from graindem.lab.drop_weight import collision_energy_ratio, impact_energy, plane_strain_modulus
 
 __all__ = ["FIELDS", "run"]
@@ -48,15 +47,7 @@ def _read(config: dict) -> dict:
 
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
     p = _read(config)
-    physics = read_physics(config)
-    factory = GrainFactory(config)
-    output = read_output(config)
-    if folder is not None:
-        folder.record_parameters({"drop_weight": p, "grains": factory.cfg, "output": output,
-                                  "wheat": physics.wheat, "wall": physics.wall, "wheat_wall": physics.wheat_wall})
-    rng = np.random.default_rng(seed)
-    sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=seed)
-    physics.apply(sim)
+    physics, factory, output, rng, sim = start_run(config, seed, folder, "drop_weight", p)
     w = physics.wall
     ball_mat = gd.Material("ball", p["ball_density"], w.shear_modulus, w.poisson)
     sim.set_interaction(physics.wheat, ball_mat, **physics.wheat_wall)

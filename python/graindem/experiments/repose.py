@@ -35,8 +35,8 @@ import numpy as np
 import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
 from graindem.experiments.grains import GrainFactory, random_orientations
-from graindem.experiments.physics import SECTIONS, read_physics
-from graindem.experiments.running import read_output, run_until, setup_output
+from graindem.experiments.physics import SECTIONS
+from graindem.experiments.running import run_until, setup_output, start_run
 
 __all__ = ["FIELDS", "run", "pile_angle", "pile_angles"]
 
@@ -239,15 +239,7 @@ def _history_figure(series, t_open, rest_ke):
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
     factory = GrainFactory(config)
     p = _read(config, factory.max_length())
-    physics = read_physics(config)
-    output = read_output(config)
-    if folder is not None:
-        folder.record_parameters({"repose": p, "grains": factory.cfg, "output": output,
-                                  "wheat": physics.wheat, "wall": physics.wall,
-                                  "wheat_wheat": physics.wheat_wheat, "wheat_wall": physics.wheat_wall})
-    rng = np.random.default_rng(seed)
-    sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=seed)
-    physics.apply(sim)
+    physics, factory, output, rng, sim = start_run(config, seed, folder, "repose", p, factory)
     wall = physics.wall
     lu, ll, depth, s = p["upper_length"], p["lower_length"], p["depth"], p["opening"]
     floor_z = p["lower_height"]

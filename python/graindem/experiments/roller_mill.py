@@ -30,9 +30,9 @@ import numpy as np
 
 import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
-from graindem.experiments.grains import GrainFactory, random_orientations
-from graindem.experiments.physics import SECTIONS, read_physics
-from graindem.experiments.running import read_output, run_until, setup_output
+from graindem.experiments.grains import random_orientations
+from graindem.experiments.physics import SECTIONS
+from graindem.experiments.running import run_until, setup_output, start_run
 
 __all__ = ["FIELDS", "SIEVES_MM", "Rolls", "add_rolls", "nip_angle", "run"]
 
@@ -196,16 +196,7 @@ def _quantile_mm(sizes_mm, masses, fines: float, d_min_mm: float, q: float) -> f
 
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
     p = _read(config)
-    physics = read_physics(config)
-    factory = GrainFactory(config)
-    output = read_output(config)
-    if folder is not None:
-        folder.record_parameters({"mill": p, "grains": factory.cfg, "output": output, "wheat": physics.wheat,
-                                  "wall": physics.wall, "wheat_wall": physics.wheat_wall,
-                                  "wheat_wheat": physics.wheat_wheat})
-    rng = np.random.default_rng(seed)
-    sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=seed)
-    physics.apply(sim)
+    physics, factory, output, rng, sim = start_run(config, seed, folder, "mill", p)
     sim.max_overlap_fraction = p["max_overlap"]
     rolls = add_rolls(sim, p["roll_diameter"], p["roll_length"], p["gap"], p["fast_speed"], p["speed_ratio"], physics.wall)
     feed = _Feed(sim, factory, physics, p, rng)

@@ -8,7 +8,7 @@ from graindem.core_share import current_share
 from graindem.experiments.config import Field, read_section
 from graindem.progress import Progress
 
-__all__ = ["OUTPUT_FIELDS", "read_output", "run_until"]
+__all__ = ["OUTPUT_FIELDS", "read_output", "start_run", "run_until"]
 
 OUTPUT_FIELDS = {
     "vtk_interval": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.0,
@@ -19,6 +19,29 @@ OUTPUT_FIELDS = {
 
 def read_output(config: dict) -> dict:
     return read_section(config, "output", OUTPUT_FIELDS)
+
+
+def start_run(config: dict, seed: int, folder, section: str, p: dict, factory=None, **extra):
+    """What every experiment starts with: its materials, grains (`factory`, if already made)
+    and output settings read from the config; the parameters used recorded in the run folder
+    (if any): its own section `p`, the grains, any `extra` sections, output, materials and
+    contacts; a random stream and a simulation under gravity with the contacts set.
+    Returns (physics, factory, output, rng, sim)."""
+    import numpy as np
+
+    from graindem.experiments.grains import GrainFactory
+    from graindem.experiments.physics import read_physics
+
+    physics = read_physics(config)
+    factory = factory if factory is not None else GrainFactory(config)
+    output = read_output(config)
+    if folder is not None:
+        folder.record_parameters({section: p, "grains": factory.cfg, **extra, "output": output, "wheat": physics.wheat,
+                                  "wall": physics.wall, "wheat_wheat": physics.wheat_wheat,
+                                  "wheat_wall": physics.wheat_wall})
+    sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=seed)
+    physics.apply(sim)
+    return physics, factory, output, np.random.default_rng(seed), sim
 
 
 # The runs set to every core they may use (threads = 0): in a local campaign that share of the

@@ -25,6 +25,7 @@ SECTIONS = {
     "size_effect": "Size effect of the fracture energy (Eq 3)",
     "damage": "Damage coefficient (Eq 5–6)",
     "compression": "Compression validation against experiment",
+    "milling": "Roller milling with the calibrated wheat",
     "reproduction": "Reproduction of the paper's figures",
     "provenance": "Software, seeds and input hashes",
 }
@@ -36,7 +37,8 @@ def _p(text) -> str:
 
 def write_report(ctx) -> dict:
     out, fig_dir = ctx.out, ctx.out / "figures"
-    r = {name: ctx.stage_result(name) for name in ("lab", "doe", "rsm", "solve", "verify", "tavares", "compression")}
+    r = {name: ctx.stage_result(name) for name in ("lab", "doe", "rsm", "solve", "verify", "tavares", "compression",
+                                                  "mill")}
     figs: dict[str, list[tuple[str, str]]] = {k: [] for k in SECTIONS}
 
     def add(section, name, fig, caption):
@@ -75,6 +77,10 @@ def write_report(ctx) -> dict:
     done_runs = [x for x in c["runs"] if x["status"] == "done"]
     add("compression", "compression_curves.png", repfig.compression_vs_experiment(done_runs, c["experimental_curve"]),
         "Force-displacement curves of the virtual compression test against the experimental curve")
+    m = r["mill"]
+    if m["sieves_mm"] is not None:
+        add("milling", "milling_sizes.png", repfig.milling_sizes(m["sieves_mm"], m["feed_passing"], m["runs"]),
+            "Size distribution of the feed and of the product through the nip, per milling run")
 
     bodies = {
         "contact": _contact(r["lab"]),
@@ -88,6 +94,7 @@ def write_report(ctx) -> dict:
                      f"broken); t10 (Eq 9): A = {fmt(t['t10']['a'])}, b = {fmt(t['t10']['b'])}. "
                      f"{t['t10']['source']}"),
         "compression": _compression(c),
+        "milling": _milling(m),
         "reproduction": _reproduction(r["lab"]["reproduction"]),
         "provenance": _provenance(ctx),
     }
@@ -206,6 +213,31 @@ def _compression(c):
     return (table(rows, digits=5) + broke
             + _p("Per run; RMSE and R² of the force against the experimental curve over the displacements both "
                  "cover:") + table(runs, digits=4))
+
+
+def _milling(m):
+    runs = [{k: x.get(k) for k in ("seed", "status", "grains_fed", "broken_fraction", "feed_d50_mm", "product_d50_mm",
+                                   "reduction_ratio", "specific_energy_kWh_per_t", "mean_force_fast_N",
+                                   "peak_force_N", "stopped_by", "error")} for x in m["runs"]]
+    s = m["summary"]
+
+    def mean(key, digits=3):
+        x = s[key]
+        return "none" if x["mean"] is None else fmt(x["mean"], digits) + (f" ± {fmt(x['sd'], 2)}" if x["sd"] else "")
+
+    stopped = m["finished"] - m["completed"]
+    note = (f" {stopped} run(s) did not empty the mill: fragments larger than the gap that the size effect leaves "
+            "all but unbreakable were squeezed until the engine's overlap guard stopped the run (stopped_by), or "
+            "the run reached its time limit; their figures are over what had passed." if stopped else "")
+    st = m["settings"]
+    return (_p(f"Grains of the calibrated wheat fed into the nip of two smooth rolls (roll surfaces "
+               f"{fmt(st['roll_surface_speed_fast_m_per_s'], 3)} and {fmt(st['roll_surface_speed_slow_m_per_s'], 3)} "
+               f"m/s; the mean grain meets both rolls {fmt(st['nip_angle_mean_grain_deg'], 3)} deg above the nip); "
+               f"{m['completed']} of {len(m['runs'])} runs emptied the mill.{note}")
+            + _p(f"Over the runs: broken share {mean('broken_fraction')}, product d50 {mean('product_d50_mm')} mm "
+                 f"(reduction ratio {mean('reduction_ratio')}), specific energy {mean('specific_energy_kWh_per_t')} "
+                 f"kWh/t, mean separating force on the fast roll {mean('mean_force_fast_N')} N.")
+            + table(runs, digits=4))
 
 
 def _reproduction(rows):

@@ -5,7 +5,7 @@ import numpy as np
 
 from graindem.calibrate.figures import _figure, parity_axes
 
-__all__ = ["design_fit", "verification", "compression_vs_experiment"]
+__all__ = ["design_fit", "verification", "compression_vs_experiment", "milling_sizes"]
 
 
 def design_fit(observed, predicted, uncertainty):
@@ -41,5 +41,21 @@ def compression_vs_experiment(runs, experimental):
         ax.plot(curve[:, 0], curve[:, 1], lw=0.9, label=f"graindem, seed {run['seed']}")
     ax.set_xlabel("displacement (mm)")
     ax.set_ylabel("force (N)")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def milling_sizes(sieves_mm, feed_passing, runs):
+    """Cumulative passing of the feed and of each milling run's product at the sieves (mm)."""
+    fig, (ax,) = _figure()
+    ax.semilogx(sieves_mm, feed_passing, "k--o", ms=3, label="feed")
+    for run in runs:
+        if run.get("product_passing") is not None:
+            ax.semilogx(sieves_mm, run["product_passing"], "-o", ms=3, lw=0.9, label=f"product, seed {run['seed']}")
+    ax.minorticks_off()
+    ax.set_xticks(sieves_mm, [f"{d:g}" for d in sieves_mm], rotation=45)
+    ax.set_xlabel("sieve size (mm, volume-equivalent diameter)")
+    ax.set_ylabel("cumulative mass fraction passing")
+    ax.set_ylim(0, 1.02)
     ax.legend(fontsize=7)
     return fig
