@@ -17,6 +17,14 @@ divided by the mass that passed the nip it is the specific milling energy. Produ
 volume-equivalent diameters (a sieve passes a grain by its width, ~10 % less than that for
 wheat); fines below the Tavares d_min leave the domain at breakage and pass every sieve.
 
+With the paper's size effect (phi = 12.63) fragments of a few millimetres are all but
+unbreakable (E50 at 2 mm ~ 1.8e7 J/kg): those larger than the gap are squeezed through it. And a
+grain that meets the rolls end-on is held by its two small end spheres, whose Hertz strain
+energy reaches the ~2 000-3 000 J/kg a grain needs to break only at overlaps near their radius.
+Both are far outside what Hertz contact was made for; the engine's overlap guard
+(`max_overlap`, by default here 1 contact radius where the engine's own is 0.5) stops a run that
+goes beyond, and the result says so (`stopped_by`) with what had passed by then.
+
 A sphere is drawn into the nip when the roll friction μ exceeds tan β, β the angle between
 the line of the roll centres and the contact normal, cos β = (R + gap/2) / (R + d/2): the
 classical nip condition of roll crushers (`nip_angle`, tested against the engine).
@@ -40,11 +48,13 @@ FIELDS = {
     "roll_diameter": Field(dimension="length", unit="mm", min=1e-3, max=2.0, default=0.25),
     "roll_length": Field(dimension="length", unit="mm", min=1e-3, max=1.0, default=0.02,
                          help="the simulated slice of the rolls, between cheek plates"),
-    "gap": Field(dimension="length", unit="mm", min=0.0, max=0.05, default=0.5e-3),
-    "fast_speed": Field(dimension="angular_speed", unit="rpm", min=0.0, max=1e4, default=400 * math.pi / 30),
+    "gap": Field(dimension="length", unit="mm", min=0.0, max=0.05, default=1.75e-3,
+                 help="narrower gaps squeeze fragments the size effect leaves unbreakable (module doc)"),
+    "fast_speed": Field(dimension="angular_speed", unit="rpm", min=0.0, max=1e4 * math.pi / 30, min_exclusive=True,
+                        default=400 * math.pi / 30),
     "speed_ratio": Field(min=1.0, max=10.0, default=1.25, help="fast roll speed / slow roll speed"),
     "feed_rate": Field(dimension="mass_flow", unit="kg/h", min=1e-6, max=1e4, min_exclusive=True,
-                       default=20.0 / 3600.0, help="into the simulated slice"),
+                       default=10.0 / 3600.0, help="into the simulated slice"),
     "grains": Field(kind="integer", min=1, max=100000, default=30),
     "feed_width": Field(dimension="length", unit="mm", min=0.0, max=0.5, default=6e-3),
     "feed_height": Field(dimension="length", unit="mm", min=1e-3, max=1.0, default=45e-3,
@@ -53,7 +63,7 @@ FIELDS = {
                         help="downward, as a feed roll throws the grains"),
     "outlet_depth": Field(dimension="length", unit="mm", min=1e-3, max=1.0, default=15e-3,
                           help="below the nip line"),
-    "max_overlap": Field(min=0.05, max=1.0, default=0.5,
+    "max_overlap": Field(min=0.05, max=1.0, default=1.0,
                          help="overlap, as a fraction of the smaller contact radius, at which the engine "
                               "stops the run (its guard; fragments larger than the gap are squeezed)"),
     "max_duration": Field(dimension="time", unit="s", min=1e-4, max=1e3, default=2.0),
@@ -66,8 +76,6 @@ SIEVES_MM = (0.125, 0.18, 0.25, 0.355, 0.5, 0.71, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6) 
 def _read(config: dict) -> dict:
     known_sections(config, SECTIONS | {"mill", "grains", "output"})
     p = read_section(config, "mill", FIELDS)
-    if p["fast_speed"] <= 0.0:
-        raise ValueError("mill.fast_speed = 0 rpm: the rolls must turn; allowed: (0, 1e4] rpm")
     r, h = 0.5 * p["roll_diameter"], p["feed_height"]
     if h >= r:
         raise ValueError(f"mill.feed_height = {h * 1e3:g} mm reaches above the rolls; allowed: below their "
