@@ -1,5 +1,6 @@
 """Campaigns on a 2-worker local dask cluster and on an existing scheduler: results, failures,
 resume after SIGKILL, run keys, the cores the last runs take."""
+import json
 import os
 import signal
 import sqlite3
@@ -204,11 +205,21 @@ def test_killed_campaign_resumes_without_repeating_finished_runs(tmp_path):
     assert len(markers(markers_dir)) == n     # a third pass has nothing to run
 
 
+def _scheduler_address(path: Path, deadline: float) -> str:
+    """The address in a scheduler file, once the scheduler has written it whole (the file shows
+    up before its contents: read at once, it was sometimes empty)."""
+    while True:
+        try:
+            return json.loads(path.read_text())["address"]
+        except (FileNotFoundError, json.JSONDecodeError, KeyError):
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
 def test_campaign_on_an_existing_scheduler(tmp_path):
     # A scheduler and two single-threaded workers started as a user would on a cluster, in
     # their own processes; the campaign only gets the address (graindem study --scheduler).
-    import json
-
     (tmp_path / "m").mkdir()
     sched_file = tmp_path / "scheduler.json"
     # the runner is this module's: scheduler and workers must import it, as they would graindem
@@ -218,10 +229,7 @@ def test_campaign_on_an_existing_scheduler(tmp_path):
                                "--no-dashboard", "--scheduler-file", str(sched_file)], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
     try:
-        deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
+        address = _scheduler_address(sched_file, deadline=time.monotonic() + 60)
         procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
                                        "--nworkers", "2", "--no-dashboard"], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))

@@ -8,7 +8,7 @@ import pytest
 
 import graindem as gd
 from graindem.experiments import run_experiment
-from graindem.experiments.roller_mill import SIEVES_MM, _quantile_mm, add_rolls, nip_angle
+from graindem.experiments.roller_mill import SIEVES_MM, _passing, _quantile_mm, add_rolls, nip_angle
 
 # Small rolls and a sphere that touches both with tan β = 0.2 (β from the line of the roll
 # centres to the contact normal): R = 5 mm, gap 2 mm, cos β = (R + gap/2) / (R + r).
@@ -18,14 +18,14 @@ RADIUS = (R + 0.5 * GAP) / math.cos(BETA) - R
 OMEGA = 2 * math.pi   # 60 rpm: the roll surface moves 31 mm/s
 
 
-def sphere_on_rolls(friction):
+def sphere_on_rolls(friction, speed_ratio=1.0):
     """An unbreakable sphere at rest touching both rolls (no rolling friction: only the
-    sliding contact loads the rolls), the rolls turning down into the nip at one speed."""
+    sliding contact loads the rolls), the rolls turning down into the nip."""
     ball = gd.Material("ball", 1300.0, 1e7, 0.3)
     iron = gd.Material("iron", 7500.0, 4.5e10, 0.25)
     sim = gd.Simulation(gravity=(0.0, 0.0, -9.81), seed=1)
     sim.set_interaction(ball, iron, restitution=0.5, friction=friction)
-    rolls = add_rolls(sim, 2 * R, 10e-3, GAP, OMEGA, 1.0, iron)
+    rolls = add_rolls(sim, 2 * R, 10e-3, GAP, OMEGA, speed_ratio, iron)
     z = (R + 0.5 * GAP) * TAN_BETA
     sim.add_sphere((0.0, 0.0, z), RADIUS, ball)
     return sim, rolls, z
@@ -56,17 +56,19 @@ def test_roll_loads_of_a_sphere_held_on_the_rolls_are_those_of_statics():
     # Held below the nip condition, the sphere sits while both rolls slide under it: each
     # contact carries N along the normal and μN along the surface, 2N (sin β − μ cos β) = m g.
     # Each roll then feels a separating force N (cos β + μ sin β) and a torque μ N R against
-    # its turning; the drive supplies μ N R ω. The sphere's indentation (~1e-7 m) changes β and
-    # the lever by ~1e-4; the contact damping has died out after 50 ms: 0.5 % tolerance.
+    # its turning; the drive supplies μ N R ω. Sliding friction does not depend on the speed, so
+    # the slow roll (half the speed here) carries the same loads at half the power. The sphere's
+    # indentation (~1e-7 m) changes β and the lever by ~1e-4; the contact damping has died out
+    # after 50 ms: 0.5 % tolerance.
     mu = 0.5 * TAN_BETA
-    sim, rolls, _ = sphere_on_rolls(mu)
+    sim, rolls, _ = sphere_on_rolls(mu, speed_ratio=2.0)
     sim.run(duration=0.05)
     n = float(sim.masses()[0]) * 9.81 / (2 * (math.sin(BETA) - mu * math.cos(BETA)))
     loads = rolls.loads()
-    for side in ("fast", "slow"):
+    for side, omega in (("fast", OMEGA), ("slow", 0.5 * OMEGA)):
         assert loads[f"force_{side}_N"] == pytest.approx(n * (math.cos(BETA) + mu * math.sin(BETA)), rel=5e-3)
         assert loads[f"torque_{side}_Nm"] == pytest.approx(mu * n * R, rel=5e-3)
-        assert loads[f"power_{side}_W"] == pytest.approx(mu * n * R * OMEGA, rel=5e-3)
+        assert loads[f"power_{side}_W"] == pytest.approx(mu * n * R * omega, rel=5e-3)
     assert np.linalg.norm(sim.velocities()[0]) < 1e-4
 
 
@@ -90,8 +92,12 @@ def test_milling_run_accounts_for_every_kilogram_and_writes_its_folder(tmp_path)
     assert r["mass_balance_kg"] == pytest.approx(0.0, abs=1e-15)
     assert r["product_mass_kg"] == pytest.approx(r["feed_mass_kg"], rel=1e-12) and r["holdup_kg"] == 0.0
     assert r["breakage_events"] >= 1 and r["grains_broken"] >= 1 and r["fines_kg"] > 0
+    assert r["around_rolls_kg"] == 0.0 and r["through_nip_kg"] == pytest.approx(r["product_mass_kg"], rel=1e-12)
     for passing in (r["feed_passing"], r["product_passing"]):
-        assert len(passing) == len(SIEVES_MM) and np.all(np.diff(passing) >= 0) and passing[-1] == pytest.approx(1.0)
+        known = [x for x in passing if x is not None]
+        assert len(passing) == len(SIEVES_MM) and np.all(np.diff(known) >= 0) and known[-1] == pytest.approx(1.0)
+    # with fines, the sieves finer than d_min (0.3 mm) are unknown
+    assert [x is None for x in r["product_passing"]] == [s < 0.3 for s in SIEVES_MM]
     assert r["product_d50_mm"] < r["feed_d50_mm"] and r["reduction_ratio"] > 1
     assert r["drive_energy_J"] > 0 and r["specific_energy_kWh_per_t"] > 0 and r["peak_force_N"] > 0
     product = np.genfromtxt(tmp_path / "product.csv", delimiter=",", names=True, dtype=None, encoding="utf-8")
@@ -103,18 +109,26 @@ def test_milling_run_accounts_for_every_kilogram_and_writes_its_folder(tmp_path)
 
 
 def test_spheres_that_fit_the_gap_pass_untouched():
-    # 2 mm spheres dropped on the middle of a 4 mm gap touch neither roll: no load, no
-    # breakage, and the product is the feed.
-    cfg = mill_config(gap="4 mm", feed_width="0 mm", grains=3)
-    cfg["grains"] = {"shape": "sphere", "diameter": "2 mm"}
+    # 1.9 mm spheres dropped on the middle of a 4 mm gap touch neither roll: no load, no
+    # breakage, and the product is the feed. Fed one every ~80 ms, each is out (~35 ms) before
+    # the next comes: the mill empties between them and goes on feeding.
+    cfg = mill_config(gap="4 mm", feed_width="0 mm", grains=3, feed_rate="0.5 kg/h")
+    cfg["grains"] = {"shape": "sphere", "diameter": "1.9 mm"}
     r = run_experiment("roller_mill", cfg, seed=0)
-    assert r["emptied"] and r["breakage_events"] == 0 and r["fines_kg"] == 0.0
-    assert r["product_passing"] == r["feed_passing"] and r["product_d50_mm"] == pytest.approx(2.0, rel=1e-9)
+    assert r["emptied"] and r["grains_fed"] == 3 and r["breakage_events"] == 0 and r["fines_kg"] == 0.0
+    assert r["product_passing"] == r["feed_passing"] and r["product_d50_mm"] == pytest.approx(1.9, rel=1e-9)
+    assert r["feed_passing"][SIEVES_MM.index(1.4)] == 0.0 and r["feed_passing"][SIEVES_MM.index(2.0)] == 1.0
     assert r["drive_energy_J"] == 0.0 and r["peak_force_N"] is None
 
 
-def test_size_quantiles_follow_the_mass():
+def test_sizes_passing_and_quantiles_follow_the_mass():
+    # 1 kg at 0.4 mm, 2 kg at 1.2 mm, 1 kg of fines below d_min = 0.3 mm: 4 kg
+    passing = _passing([0.4, 1.2], [1.0, 2.0], 1.0, 4.0, 0.3)
+    expected = {0.25: None, 0.355: 0.25, 0.5: 0.5, 1.0: 0.5, 1.4: 1.0, 5.6: 1.0}
+    assert {s: passing[SIEVES_MM.index(s)] for s in expected} == expected
+    assert _passing([0.4], [1.0], 0.0, 1.0, 0.3)[0] == 0.0   # no fines: the fine sieves are known
     assert _quantile_mm([3.0], [1.0], 0.0, 0.3, 0.5) == pytest.approx(3.0)
+    assert _quantile_mm([3.0], [1.0], 0.0, 0.0, 0.1) == pytest.approx(3.0)   # held at the ends
     assert _quantile_mm([1.0, 4.0], [1.0, 1.0], 0.0, 0.3, 0.5) == pytest.approx(2.0)
     # half the mass in fines: the median is at d_min
     assert _quantile_mm([2.0], [1.0], 1.0, 0.3, 0.5) == pytest.approx(0.3)

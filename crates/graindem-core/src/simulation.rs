@@ -401,6 +401,11 @@ impl Simulation {
         self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
         self.rebuild_requested = true;
         self.forces_valid = false;
+        // The default step follows the smallest sphere left: fragments gone, it grows back (an
+        // empty run keeps its step: it has no Rayleigh time).
+        if !self.dt_user && !self.particles.bodies.is_empty() {
+            self.dt = self.default_dt();
+        }
         Ok(mass)
     }
 
@@ -962,6 +967,17 @@ mod tests {
         assert!(err.contains("id 5"), "{err}");
         assert_eq!(sim.particles.bodies.len(), n);
         assert_eq!(sim.remove_bodies(&[]).unwrap(), 0.0);
+        // The default time step follows the smallest sphere left.
+        let (mut sim, _, _) = wheat_and_steel();
+        sim.add_sphere([0.0, 0.0, 0.0], 2e-3, 0, ZERO, ZERO).unwrap();
+        let small = sim.add_sphere([0.1, 0.0, 0.0], 0.2e-3, 0, ZERO, ZERO).unwrap();
+        let dt_small = sim.dt();
+        sim.remove_bodies(&[small]).unwrap();
+        assert!(sim.dt() > 5.0 * dt_small && sim.dt() == sim.default_dt(), "dt {} after {}", sim.dt(), dt_small);
+        let dt = sim.dt();
+        let last = sim.particles.bodies.id.clone();
+        sim.remove_bodies(&last).unwrap();
+        assert_eq!(sim.dt(), dt, "an empty run keeps its step");
     }
 
     #[test]

@@ -15,7 +15,8 @@ The particles exert a torque τ on each roll about its axis; the drive supplies 
 drive energy is the trapezoid integral of that power over samples `sample_interval` apart;
 divided by the mass that passed the nip it is the specific milling energy. Product sizes are
 volume-equivalent diameters (a sieve passes a grain by its width, ~10 % less than that for
-wheat); fines below the Tavares d_min leave the domain at breakage and pass every sieve.
+wheat); fines below the Tavares d_min leave the domain at breakage and pass every sieve from
+d_min up (the finer sieves are reported as unknown, None).
 
 With the paper's size effect (phi = 12.63) fragments of a few millimetres are all but
 unbreakable (E50 at 2 mm ~ 1.8e7 J/kg): those larger than the gap are squeezed through it. And a
@@ -81,6 +82,9 @@ def _read(config: dict) -> dict:
         raise ValueError(f"mill.feed_height = {h * 1e3:g} mm reaches above the rolls; allowed: below their "
                          f"radius, {r * 1e3:g} mm")
     p["opening_at_feed"] = p["gap"] + 2.0 * (r - math.sqrt(r * r - h * h))
+    if p["sample_interval"] > p["max_duration"]:
+        raise ValueError(f"mill.sample_interval = {p['sample_interval'] * 1e3:g} ms is longer than mill.max_duration "
+                         f"({p['max_duration']:g} s); allowed: at most the duration")
     s = quick_scale(config, QUICK_DEFAULT)
     p["grains"] = max(1, int(round(p["grains"] * s)))
     p["quick_scale"] = s
@@ -139,6 +143,10 @@ class _Feed:
         self.fed: dict[int, float] = {}     # grain id -> mass
         self.fed_mass = 0.0
         self.sizes: list[float] = []        # volume-equivalent diameters of the grains fed
+        self.thickness: list[float] = []    # and their thicknesses
+        # a grain that found no room waits for the next sample: drawing a new one instead would
+        # favour the small grains of a sampled batch
+        self.pending = None
 
     @property
     def done(self) -> bool:
@@ -147,6 +155,9 @@ class _Feed:
     def check_slot(self) -> None:
         """The slot and the longest grain fit between the rolls at the feed height."""
         p, longest = self.p, self.factory.max_length()
+        if longest > p["roll_length"]:
+            raise ValueError(f"mill.roll_length = {p['roll_length'] * 1e3:g} mm is shorter than the longest grain "
+                             f"({longest * 1e3:.3g} mm); allowed: at least the grain length")
         if p["feed_width"] + longest > p["opening_at_feed"]:
             raise ValueError(f"mill.feed_height = {p['feed_height'] * 1e3:g} mm: the rolls are "
                              f"{p['opening_at_feed'] * 1e3:.3g} mm apart there, less than mill.feed_width "
@@ -157,14 +168,13 @@ class _Feed:
         """Adds the grains due by time t (mass fed up to feed_rate · t), one attempt each."""
         p = self.p
         while not self.done and self.fed_mass <= p["feed_rate"] * t:
-            grain = self.factory.next(self.rng)
-            half_span = 0.5 * p["roll_length"] - grain.radius
-            if half_span < 0:
-                raise ValueError(f"mill.roll_length = {p['roll_length'] * 1e3:g} mm is shorter than a grain "
-                                 f"({2e3 * grain.radius:.3g} mm long); allowed: at least the grain length")
+            grain = self.pending if self.pending is not None else self.factory.next(self.rng)
+            half_span = max(0.0, 0.5 * p["roll_length"] - grain.radius)
             centre = (self.rng.uniform(-0.5, 0.5) * p["feed_width"], self.rng.uniform(-half_span, half_span), p["feed_height"])
             if not self._clear(centre, grain.radius):
-                return   # the slot is full there: try again at the next sample
+                self.pending = grain
+                return
+            self.pending = None
             q = random_orientations(self.rng, 1)[0]
             gid = grain.add(self.sim, centre, self.material, orientation=tuple(q))
             self.sim.set_body_state(gid, velocity=(0.0, 0.0, -p["feed_speed"]))
@@ -172,6 +182,7 @@ class _Feed:
             self.fed[gid] = mass
             self.fed_mass += mass
             self.sizes.append(float((6.0 * grain.volume / math.pi) ** (1.0 / 3.0)))
+            self.thickness.append(2.0 * grain.half_thickness)
 
     def _clear(self, centre, radius) -> bool:
         pos, rad = self.sim.positions(), self.sim.radii()
@@ -182,24 +193,27 @@ class _Feed:
         return bool(np.all(np.linalg.norm(pos - np.asarray(centre), axis=1) >= radius + reach))
 
 
-def _passing(sizes_mm, masses, extra_passing: float, total: float) -> list[float]:
-    """Cumulative mass fraction passing each sieve of SIEVES_MM."""
+def _passing(sizes_mm, masses, fines: float, total: float, d_min_mm: float) -> list[float | None]:
+    """Cumulative mass fraction passing each sieve of SIEVES_MM; None at the sieves finer than
+    d_min when there are fines (they are only known to lie below d_min)."""
     sizes_mm, masses = np.asarray(sizes_mm, float), np.asarray(masses, float)
-    return [float((masses[sizes_mm < s].sum() + extra_passing) / total) for s in SIEVES_MM]
+    return [None if fines > 0 and s < d_min_mm else float((masses[sizes_mm < s].sum() + fines) / total)
+            for s in SIEVES_MM]
 
 
 def _quantile_mm(sizes_mm, masses, fines: float, d_min_mm: float, q: float) -> float | None:
     """Size (mm) below which a share q of the mass lies: the cumulative curve through each
-    body's size at the mass below it plus half its own (one body is its own median), the fines
-    all below d_min; linear in log size between those points."""
+    body's size at the mass below it plus half its own (one body is its own median), with the
+    fines (if any) all below d_min; linear in log size between those points, held at the ends."""
     order = np.argsort(sizes_mm)
     d, m = np.asarray(sizes_mm, float)[order], np.asarray(masses, float)[order]
     total = m.sum() + fines
     if total <= 0:
         return None
-    at = (fines + np.cumsum(m) - 0.5 * m) / total
-    points = np.concatenate([[fines / total], at]), np.concatenate([[max(d_min_mm, 1e-6)], d])
-    return float(np.exp(np.interp(q, points[0], np.log(points[1]))))
+    share, size = (fines + np.cumsum(m) - 0.5 * m) / total, d
+    if fines > 0:
+        share, size = np.concatenate([[fines / total], share]), np.concatenate([[d_min_mm], d])
+    return float(np.exp(np.interp(q, share, np.log(size))))
 
 
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
@@ -245,6 +259,7 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
 
     if folder is not None:
         folder.on_interrupt.append(save)
+    sample(sim)   # the loads at the start, where the energy's integral begins
     stopped_by = None
     try:
         emptied = run_until(sim, p["max_duration"], p["sample_interval"], stop=stop, sample=sample,
@@ -264,7 +279,7 @@ def _sizes(sizes_mm, masses, fines: float, d_min_mm: float) -> dict:
     total = float(np.sum(masses)) + fines
     if total <= 0:
         return {"passing": None, "d50_mm": None, "d90_mm": None}
-    return {"passing": _passing(sizes_mm, masses, fines, total),
+    return {"passing": _passing(sizes_mm, masses, fines, total, d_min_mm),
             "d50_mm": _quantile_mm(sizes_mm, masses, fines, d_min_mm, 0.5),
             "d90_mm": _quantile_mm(sizes_mm, masses, fines, d_min_mm, 0.9)}
 
@@ -277,7 +292,7 @@ def _loads(series: dict) -> dict:
     fast, slow = np.array(series["force_fast_N"]), np.array(series["force_slow_N"])
     energy = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t)))
     loaded = np.flatnonzero(fast + slow > 0.0)
-    if loaded.size < 2:
+    if not loaded.size:
         return {"drive_energy_J": energy, "loaded_s": 0.0, "mean_power_W": None, "peak_force_N": None,
                 "mean_force_fast_N": None, "mean_force_slow_N": None}
     w = slice(loaded[0], loaded[-1] + 1)
@@ -301,6 +316,8 @@ def _result(sim, p, rolls, feed, series, product, emptied, seed, factory, folder
     out = _sizes(size[nip], mass[nip], fines, d_min_mm)
     loads = _loads(series)
     energy = loads["drive_energy_J"]
+    # J/kg over the fines alone would say nothing of milling: none when no body passed the nip
+    per_kg = energy / through if nip.any() else None
     result = {
         "grains_fed": len(feed.fed), "feed_mass_kg": feed.fed_mass, "emptied": bool(emptied),
         "duration_s": float(sim.time),
@@ -313,11 +330,12 @@ def _result(sim, p, rolls, feed, series, product, emptied, seed, factory, folder
         "feed_d50_mm": fed["d50_mm"], "product_d50_mm": out["d50_mm"], "product_d90_mm": out["d90_mm"],
         "reduction_ratio": fed["d50_mm"] / out["d50_mm"] if out["d50_mm"] else None,
         **loads,
-        "specific_energy_J_per_kg": energy / through if through > 0 else None,
-        "specific_energy_kWh_per_t": energy / through / 3.6e3 if through > 0 else None,
+        "specific_energy_J_per_kg": per_kg,
+        "specific_energy_kWh_per_t": per_kg / 3.6e3 if per_kg is not None else None,
         "roll_surface_speed_fast_m_per_s": rolls.omega_fast * rolls.radius,
         "roll_surface_speed_slow_m_per_s": rolls.omega_slow * rolls.radius,
-        "nip_angle_mean_grain_deg": math.degrees(nip_angle(rolls.radius, p["gap"], float(np.mean(feed.sizes)))),
+        # a grain lying flat meets both rolls by its thickness
+        "nip_angle_mean_grain_deg": math.degrees(nip_angle(rolls.radius, p["gap"], float(np.mean(feed.thickness)))),
         "time_step_s": float(sim.dt), "seed": int(seed), "grain_fit": factory.fit_summary(),
     }
     if folder is not None:
@@ -333,9 +351,10 @@ def _psd_figure(result: dict):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.semilogx(result["sieves_mm"], result["feed_passing"], "k--o", ms=3, label="feed")
-    if result["product_passing"] is not None:
-        ax.semilogx(result["sieves_mm"], result["product_passing"], "b-o", ms=3, label="product (through the nip)")
+    ax.semilogx(result["sieves_mm"], np.array(result["feed_passing"], float), "k--o", ms=3, label="feed")
+    if result["product_passing"] is not None:   # None (finer than d_min): not drawn
+        ax.semilogx(result["sieves_mm"], np.array(result["product_passing"], float), "b-o", ms=3,
+                    label="product (through the nip)")
     ax.minorticks_off()
     ax.set_xticks(result["sieves_mm"], [f"{d:g}" for d in result["sieves_mm"]], rotation=45)
     ax.set_xlabel("sieve size (mm, volume-equivalent diameter)")

@@ -3,9 +3,13 @@ from __future__ import annotations
 
 import weakref
 
+import numpy as np
+
 import graindem as gd
 from graindem.core_share import current_share
 from graindem.experiments.config import Field, read_section
+from graindem.experiments.grains import GrainFactory
+from graindem.experiments.physics import read_physics
 from graindem.progress import Progress
 
 __all__ = ["OUTPUT_FIELDS", "read_output", "start_run", "run_until"]
@@ -27,11 +31,6 @@ def start_run(config: dict, seed: int, folder, section: str, p: dict, factory=No
     (if any): its own section `p`, the grains, any `extra` sections, output, materials and
     contacts; a random stream and a simulation under gravity with the contacts set.
     Returns (physics, factory, output, rng, sim)."""
-    import numpy as np
-
-    from graindem.experiments.grains import GrainFactory
-    from graindem.experiments.physics import read_physics
-
     physics = read_physics(config)
     factory = factory if factory is not None else GrainFactory(config)
     output = read_output(config)
@@ -81,7 +80,7 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
             sim.run(steps=min(every, max(1, left)))
             ran = True
             if bar is not None:
-                done = min(total, int(round(total * (sim.time - start) / duration)))
+                done = min(total, int(round(total * (sim.time - start) / duration))) if duration > 0 else total
                 bar.update(done, f"t = {sim.time:.4g} s, kinetic energy {sim.kinetic_energy():.3g} J")
             if sample is not None:
                 sample(sim)

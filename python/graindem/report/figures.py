@@ -48,10 +48,11 @@ def compression_vs_experiment(runs, experimental):
 def milling_sizes(sieves_mm, feed_passing, runs):
     """Cumulative passing of the feed and of each milling run's product at the sieves (mm)."""
     fig, (ax,) = _figure()
-    ax.semilogx(sieves_mm, feed_passing, "k--o", ms=3, label="feed")
+    ax.semilogx(sieves_mm, np.array(feed_passing, float), "k--o", ms=3, label="feed")
     for run in runs:
-        if run.get("product_passing") is not None:
-            ax.semilogx(sieves_mm, run["product_passing"], "-o", ms=3, lw=0.9, label=f"product, seed {run['seed']}")
+        if run.get("product_passing") is not None:   # None at a sieve finer than d_min: not drawn
+            ax.semilogx(sieves_mm, np.array(run["product_passing"], float), "-o", ms=3, lw=0.9,
+                        label=f"product, seed {run['seed']}")
     ax.minorticks_off()
     ax.set_xticks(sieves_mm, [f"{d:g}" for d in sieves_mm], rotation=45)
     ax.set_xlabel("sieve size (mm, volume-equivalent diameter)")
