@@ -396,7 +396,7 @@ def _mill(ctx: StudyContext) -> dict:
                         "sd": float(values.std(ddof=1)) if values.size > 1 else None, "n": int(values.size)}
     first = ok[0] if ok else {}
     return {"runs": runs, "summary": summary, "finished": len(ok),
-            "completed": sum(1 for x in ok if x["stopped_by"] is None and x["emptied"]),
+            "completed": sum(1 for x in ok if x["emptied"]),   # a run the guard stopped is not emptied
             "sieves_mm": first.get("sieves_mm"), "feed_passing": first.get("feed_passing"),
             "settings": {k: first.get(k) for k in ("roll_surface_speed_fast_m_per_s", "roll_surface_speed_slow_m_per_s",
                                                    "nip_angle_mean_grain_deg", "time_step_s")}}

@@ -286,9 +286,7 @@ impl Simulation {
         }
         self.rebuild_requested = true;
         self.forces_valid = false;
-        if !self.dt_user {
-            self.dt = self.default_dt();
-        }
+        self.follow_default_dt();
         id
     }
 
@@ -387,26 +385,35 @@ impl Simulation {
         let b = &self.particles.bodies;
         let keep: Vec<usize> = (0..b.len()).filter(|&i| !wanted.contains(&b.id[i])).collect();
         if b.len() - keep.len() != wanted.len() {
-            let present: std::collections::HashSet<u64> = b.id.iter().copied().collect();
-            let missing = ids.iter().find(|id| !present.contains(id)).expect("a wanted id is missing");
+            let missing = ids.iter().find(|&&id| self.body_index(id).is_none()).expect("a wanted id is missing");
             return Err(SimError::InvalidInput(format!("remove_bodies: no body with id {missing} is in the run ({} bodies)", b.len())));
         }
         if wanted.is_empty() {
             return Ok(0.0);
         }
         let mass = (0..b.len()).filter(|&i| wanted.contains(&b.id[i])).map(|i| b.mass[i]).sum();
-        let map = self.apply_order(&keep);
-        let s = &self.particles.spheres;
-        // Built now with the index map, the list carries the remaining pairs' histories.
-        self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
+        self.keep_bodies(&keep);
         self.rebuild_requested = true;
         self.forces_valid = false;
-        // The default step follows the smallest sphere left: fragments gone, it grows back (an
-        // empty run keeps its step: it has no Rayleigh time).
+        // Fragments gone, the default step grows back.
+        self.follow_default_dt();
+        Ok(mass)
+    }
+
+    /// Keep only the bodies `keep`, in that order, with the list rebuilt through the index map:
+    /// the remaining pairs carry their histories.
+    fn keep_bodies(&mut self, keep: &[usize]) {
+        let map = self.apply_order(keep);
+        let s = &self.particles.spheres;
+        self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
+    }
+
+    /// Unless the user set it, the step follows the smallest sphere (an empty run keeps its
+    /// step: it has no Rayleigh time).
+    fn follow_default_dt(&mut self) {
         if !self.dt_user && !self.particles.bodies.is_empty() {
             self.dt = self.default_dt();
         }
-        Ok(mass)
     }
 
     pub fn body_index(&self, id: u64) -> Option<usize> {
@@ -762,9 +769,7 @@ impl Simulation {
             return false;
         }
         let keep: Vec<usize> = (0..removed.len()).filter(|&i| !removed[i]).collect();
-        let map = self.apply_order(&keep);
-        let s = &self.particles.spheres;
-        self.nlist.rebuild(&s.pos, &s.radius, &s.body, self.skin, Some(&map));
+        self.keep_bodies(&keep);
         for r in replacements {
             // Fragments move with the parent's rigid motion: no kinetic energy is created beyond
             // the difference in how the parent's mass is spread among them.

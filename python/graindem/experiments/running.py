@@ -69,16 +69,15 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
     end = start + duration
     total = max(1, int(round(duration / sim.dt)))   # for the progress bar, in the first step
     bar = Progress(total, label) if progress else None
-    ran = False
+
+    def steps_left() -> int:
+        return int(round((end - sim.time) / sim.dt))
+
     try:
         while True:
-            left = int(round((end - sim.time) / sim.dt))
-            if left < 1 and ran:
-                return False
             _follow_core_share(sim)
             every = max(1, int(round(interval / sim.dt)))
-            sim.run(steps=min(every, max(1, left)))
-            ran = True
+            sim.run(steps=min(every, max(1, steps_left())))
             if bar is not None:
                 done = min(total, int(round(total * (sim.time - start) / duration))) if duration > 0 else total
                 bar.update(done, f"t = {sim.time:.4g} s, kinetic energy {sim.kinetic_energy():.3g} J")
@@ -86,6 +85,8 @@ def run_until(sim: gd.Simulation, duration: float, interval: float, stop=None, s
                 sample(sim)
             if stop is not None and stop(sim):
                 return True
+            if steps_left() < 1:
+                return False
     finally:
         if bar is not None:
             bar.close()
