@@ -202,6 +202,7 @@ pub(crate) fn contact_forces(
             let started = timed.then(Instant::now);
             let (entries, limit, b0) = (entry_cuts[p]..entry_cuts[p + 1], cuts[p + 1] as u32, body_cuts[p]);
             let mut sums = PartSums { force, torque, rolling, energy, track_energy: ctx.any_breakable, b0, views: ctx.views, body };
+            sums.check_lengths();
             for k in 0..sums.force.len() {
                 sums.start(k);
             }
@@ -239,17 +240,19 @@ pub(crate) fn contact_forces(
                 sums.add_pair(c.state, &c.out, owner[c.entry as usize], 1.0);
             }
             // The part's bodies now have all their pairs: finish them.
-            let mut non_finite = false;
-            for k in 0..sums.force.len() {
-                let bi = b0 + k;
-                let spheres = first[bi] as usize - cuts[p]..(first[bi] + count[bi]) as usize - cuts[p];
-                let (fs, ts) = sums.finish(k, &wc[spheres], inertia[bi], omega[k], ctx.dt);
+            let nb = sums.force.len();
+            let (first, count, inertia, mass, orient, pos) = (&first[b0..b0 + nb], &count[b0..b0 + nb], &inertia[b0..b0 + nb], &mass[b0..b0 + nb], &orient[b0..b0 + nb], &pos[b0..b0 + nb]);
+            let (vel, ang_mom, omega) = (&mut vel[..nb], &mut ang_mom[..nb], &mut omega[..nb]);
+            let mut probe = ZERO;
+            for k in 0..nb {
+                let spheres = first[k] as usize - cuts[p]..(first[k] + count[k]) as usize - cuts[p];
+                let (fs, ts) = sums.finish(k, &wc[spheres], inertia[k], omega[k], ctx.dt);
                 if let Some(h) = ctx.kick {
-                    integrate::kick_body(&mut vel[k], &mut ang_mom[k], &mut omega[k], fs, ts, mass[bi], inertia[bi], orient[bi], h);
-                    non_finite |= !(is_finite(pos[bi]) && is_finite(vel[k]) && is_finite(omega[k]));
+                    integrate::kick_body(&mut vel[k], &mut ang_mom[k], &mut omega[k], fs, ts, mass[k], inertia[k], orient[k], h);
+                    probe = add(probe, add(finite_probe(pos[k]), add(finite_probe(vel[k]), finite_probe(omega[k]))));
                 }
             }
-            (too_deep, non_finite, started.map_or(Duration::ZERO, |t| t.elapsed()))
+            (too_deep, probe != ZERO, started.map_or(Duration::ZERO, |t| t.elapsed()))
         }));
     sc.balance.add(done.iter().map(|d| d.2));
     let (deep, non_finite) = done.iter().fold((false, false), |a, b| (a.0 || b.0, a.1 || b.1));
@@ -285,6 +288,16 @@ struct PartSums<'a> {
 }
 
 impl PartSums<'_> {
+    /// The sums come one per body, and every sphere has a view: said once, so that a pair's
+    /// additions test one index against one length each (the bound checks of the other arrays
+    /// cost ~6 instructions a pair).
+    #[inline(always)]
+    fn check_lengths(&self) {
+        let n = self.force.len();
+        assert!(self.torque.len() == n && self.rolling.len() == n && self.energy.len() == n, "one sum of each kind a body");
+        assert!(self.body.len() == self.views.len(), "a view for every sphere");
+    }
+
     /// The start of a body's rolling and energy sums; its force and torque start from its
     /// weight and zero in the refresh ([`crate::sphere_view::refresh`]), where the pass that
     /// reads them for the kick has their lines in the cache.
@@ -337,6 +350,14 @@ impl PartSums<'_> {
             self.energy[k] += if side > 0.0 { o.energy_i } else { o.energy_j };
         }
     }
+}
+
+/// x − x per component: zero where x is finite, NaN where it is infinite or NaN. Summed over
+/// many vectors, the sum is zero exactly when every one of them is finite, with no branch
+/// (three tests a vector, short-circuited, cost a part ~35 instructions a body).
+#[inline(always)]
+fn finite_probe(x: Vec3) -> Vec3 {
+    sub(x, x)
 }
 
 #[inline]

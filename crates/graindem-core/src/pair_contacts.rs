@@ -348,10 +348,13 @@ impl Touching {
 
     #[inline(always)]
     fn compute_queued_lanes(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
+        // Said once, so that an entry is checked against one length, not three.
+        assert!(owner.len() == history.len() && partner.len() == history.len(), "an owner, a partner and a history for every entry");
         let mut too_deep = false;
         for chunk in self.queued.chunks(WIDTH) {
             // A short last chunk repeats its last pair in the spare lanes; their results are dropped.
-            let t: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize);
+            // Places in the run are below RUN: masked, they need no bound checks.
+            let t: [usize; WIDTH] = from_fn(|l| chunk[l.min(chunk.len() - 1)] as usize & (RUN - 1));
             let e: [usize; WIDTH] = from_fn(|l| self.entry[t[l]] as usize);
             let a = from_fn(|l| &ctx.views[owner[e[l]] as usize]);
             let b = from_fn(|l| &ctx.views[partner[e[l]] as usize]);

@@ -563,10 +563,11 @@ impl Simulation {
 
     fn non_finite_error(&self) -> SimError {
         let b = &self.particles.bodies;
-        let i = (0..b.len()).find(|&i| !(is_finite(b.pos[i]) && is_finite(b.vel[i]) && is_finite(b.omega[i]))).unwrap_or(0);
+        let finite = |i: usize| is_finite(b.pos[i]) && is_finite(b.vel[i]) && is_finite(b.omega[i]) && b.orient[i].iter().all(|x| x.is_finite());
+        let i = (0..b.len()).find(|&i| !finite(i)).unwrap_or(0);
         SimError::Unstable(format!(
-            "non-finite state at step {}, time {:.6e} s: body id {} has position {:?}, velocity {:?}",
-            self.step, self.time, b.id[i], b.pos[i], b.vel[i]
+            "non-finite state at step {}, time {:.6e} s: body id {} has position {:?}, velocity {:?}, spin {:?}",
+            self.step, self.time, b.id[i], b.pos[i], b.vel[i], b.omega[i]
         ))
     }
 
@@ -625,9 +626,16 @@ impl Simulation {
         let (items, skin) = (self.pieces.items, self.skin);
         let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, self.gravity, &mut self.refresh_balance, self.nlist.builds);
         // A build may have reordered the spheres, or bodies changed before it: their views
-        // are then made anew. An update moves no sphere.
-        if (stale || self.rebuild_requested) && self.rebuild_list() {
-            sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, self.gravity, &mut self.refresh_balance, self.nlist.builds);
+        // are then made anew. An update moves no sphere. A sphere flung to infinity by a
+        // blown-up contact is stale at once, and no grid of cells holds it: the step ends
+        // there as non-finite (its body is named by the caller).
+        if stale || self.rebuild_requested {
+            if !self.particles.spheres.pos.iter().all(|&p| is_finite(p)) {
+                return Ok(true);
+            }
+            if self.rebuild_list() {
+                sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, true, None, self.gravity, &mut self.refresh_balance, self.nlist.builds);
+            }
         }
         let ctx = forces::Context {
             views: &self.views,
@@ -1145,6 +1153,38 @@ mod tests {
                 let w = scale(sim.particles.bodies.ang_mom[i], 1.0 / b.inertia[i][0]);
                 let q = (0..steps).fold(QUAT_IDENTITY, |q, _| quat_normalize(quat_mul(quat_from_rotvec(scale(w, run.dt)), q)));
                 assert_eq!(b.orient[i], q, "sphere body {i}, {threads} threads");
+            }
+        }
+    }
+
+    #[test]
+    fn a_body_whose_state_is_no_longer_finite_stops_the_run() {
+        // Eleven spheres apart in free flight, in parts of three, on one and two threads: one
+        // of them is given an infinite or NaN velocity or spin (past the checks of
+        // set_body_state, as a blown-up contact would); the step says which body.
+        let (mut sim, _, _) = wheat_and_steel();
+        for k in 0..11 {
+            sim.add_sphere([0.01 * k as f64, 0.0, 0.1], 1e-3, 0, ZERO, ZERO).unwrap();
+        }
+        sim.pieces = LoopPieces { pairs: 1, items: 3 };
+        sim.run(2, |_, _| true).unwrap();
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            for (body, bad) in [(0, [f64::INFINITY, 0.0, 0.0]), (5, [0.0, f64::NAN, 0.0]), (10, [0.0, 0.0, f64::NEG_INFINITY])] {
+                for spin in [false, true] {
+                    let mut run = sim.clone();
+                    let b = &mut run.particles.bodies;
+                    if spin {
+                        b.ang_mom[body] = bad;
+                    } else {
+                        b.vel[body] = bad;
+                    }
+                    let id = b.id[body];
+                    match pool.install(|| run.run(3, |_, _| true)) {
+                        Err(SimError::Unstable(m)) => assert!(m.contains("non-finite") && m.contains(&format!("body id {id} ")), "{m}"),
+                        other => panic!("body {body} (spin {spin}, {threads} threads): {:?}", other.map(|_| ())),
+                    }
+                }
             }
         }
     }

@@ -154,16 +154,20 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         let started = timed.then(Instant::now);
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
         let mut spheres = PartSpheres { s0, pos: sphere_pos, views: sphere_views, offset, radius, ref_pos, first, count, mass, inertia, material, all, count_changed, lim2, stale: count_changed };
+        // Said once, so that a body is checked against one length, not seven.
+        let nb = x.len();
+        assert!([v.len(), q.len(), l.len(), w.len(), force.len(), torque.len()] == [nb; 6], "one of each a body");
+        let (inertia, count, mass) = (&inertia[b0..b0 + nb], &count[b0..b0 + nb], &mass[b0..b0 + nb]);
         let mut k = 0;
-        while k < x.len() {
+        while k < nb {
             let i = b0 + k;
             // Clumps in runs of WIDTH are turned side by side (a clump's free rotation is a chain
             // of some sixty dependent operations): the same operations, so the same bits.
-            let clumps = || count[i] > 1 && k + WIDTH <= x.len() && (i..i + WIDTH).all(|b| !is_isotropic(inertia[b], count[b]));
+            let clumps = || count[k] > 1 && k + WIDTH <= nb && (k..k + WIDTH).all(|b| !is_isotropic(inertia[b], count[b]));
             if let Some(d) = drift.filter(|_| clumps()) {
                 let run = k..k + WIDTH;
                 let (mut xs, mut vs, mut qs, mut ls, mut ws) = (copy(&x[run.clone()]), copy(&v[run.clone()]), copy(&q[run.clone()]), copy(&l[run.clone()]), copy(&w[run.clone()]));
-                let (ib, fb, tb, mb) = (copy(&inertia[i..i + WIDTH]), copy(&force[run.clone()]), copy(&torque[run.clone()]), copy(&mass[i..i + WIDTH]));
+                let (ib, fb, tb, mb) = (copy(&inertia[run.clone()]), copy(&force[run.clone()]), copy(&torque[run.clone()]), copy(&mass[run.clone()]));
                 if kick_drift_clumps(&mut xs, &mut vs, &mut qs, &mut ls, &mut ws, &ib, &fb, &tb, &mb, d.half_kick, d.dt) {
                     for g in 0..WIDTH {
                         (x[k + g], v[k + g], q[k + g], l[k + g], w[k + g]) = (xs[g], vs[g], qs[g], ls[g], ws[g]);
@@ -176,10 +180,10 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
             }
             let (mut xk, mut vk, mut qk, mut lk, mut wk) = (x[k], v[k], q[k], l[k], w[k]);
             if let Some(d) = drift {
-                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[i], count[i], force[k], torque[k], mass[i], d.half_kick, d.dt);
+                kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[k], count[k], force[k], torque[k], mass[k], d.half_kick, d.dt);
                 (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
             }
-            (force[k], torque[k]) = (scale(gravity, mass[i]), ZERO);
+            (force[k], torque[k]) = (scale(gravity, mass[k]), ZERO);
             spheres.move_with(i, xk, qk, vk, wk);
             k += 1;
         }
