@@ -66,6 +66,14 @@ struct PartSpheres<'a> {
 }
 
 impl PartSpheres<'_> {
+    /// Said once, so that a sphere or a body is checked against one length each.
+    #[inline(always)]
+    fn check_lengths(&self) {
+        assert!(self.views.len() == self.pos.len() && self.radius.len() == self.offset.len(), "a view and a radius for every sphere");
+        let n = self.first.len();
+        assert!(self.count.len() == n && self.mass.len() == n && self.inertia.len() == n && self.material.len() == n, "one of each a body");
+    }
+
     /// Body i's spheres moved with it (position `xk`, orientation `qk`, velocity `vk`, spin
     /// `wk`): the copies the body was moved in, not its arrays just written (read back, a value
     /// stalled on its own stores: the quaternion's load cost 17 % of the refresh on a bed of
@@ -154,9 +162,10 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         let started = timed.then(Instant::now);
         let (b0, s0) = (body_cuts[p], sphere_cuts[p]);
         let mut spheres = PartSpheres { s0, pos: sphere_pos, views: sphere_views, offset, radius, ref_pos, first, count, mass, inertia, material, all, count_changed, lim2, stale: count_changed };
+        spheres.check_lengths();
         // Said once, so that a body is checked against one length, not seven.
         let nb = x.len();
-        assert!([v.len(), q.len(), l.len(), w.len(), force.len(), torque.len()] == [nb; 6], "one of each a body");
+        assert!(v.len() == nb && q.len() == nb && l.len() == nb && w.len() == nb && force.len() == nb && torque.len() == nb, "one of each a body");
         let (inertia, count, mass) = (&inertia[b0..b0 + nb], &count[b0..b0 + nb], &mass[b0..b0 + nb]);
         let mut k = 0;
         while k < nb {
