@@ -63,6 +63,15 @@ def test_graindem_count_runs_a_checkpoint_and_reports_its_contacts(bench, scene,
     assert float(out.stdout.split()[-1]) == expected
 
 
+def test_graindem_counts_cover_a_function_of_the_built_engine(bench):
+    # callgrind's --toggle-collect names the step function: it must stay a function of its own
+    # in the extension (not inlined), or the count is of nothing (the harness then stops).
+    path, name = bench.GRAINDEM_STEP.rsplit("::", 1)
+    legacy = "".join(f"{len(part)}{part}" for part in [*path.split("::"), name])   # _ZN...E mangling
+    extension = Path(gd._core.__file__).read_bytes()
+    assert legacy.encode() in extension, f"{bench.GRAINDEM_STEP} is not a symbol of {gd._core.__file__}"
+
+
 def test_the_timed_deck_dumps_its_bed_after_the_windows(bench, tmp_path):
     bench.liggghts_deck(tmp_path, "spheres", 1000, 3000, 500, 2, turns=True)
     deck = (tmp_path / "in.bed").read_text()

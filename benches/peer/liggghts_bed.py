@@ -34,7 +34,10 @@ graindem's child runs peer_scene.py, which holds the scene and loads none of thi
 (LIGGGHTS' restart file, graindem's checkpoint); each is then restored under valgrind's callgrind
 and run for --count-steps and for three times as many steps, on one core. The difference of the
 two counts, over the sphere-steps between them, is the code's instructions a sphere-step: the
-restore, the setup and the process's start cancel out. Unlike a timing, the count does not move
+restore, the setup and the process's start cancel out. graindem's are counted in its steps alone
+(callgrind's --toggle-collect on Simulation::one_step): counted over the whole Python process,
+its idle threads and the interpreter moved the difference by up to a tenth on the grain bed
+(555-588 a sphere-step in runs of one build, where the steps alone give 547.2 every time). Unlike a timing, the count does not move
 with the machine's load, so its ratio is the one to read on a shared machine (the time ratio
 follows it when both codes run their instructions about as fast; the timed windows say whether
 they do). The settled beds are compared as in the timed runs (LIGGGHTS dumps its bed after its
@@ -447,13 +450,21 @@ print(2 * sim.contact_statistics()[0] / int(sys.argv[3]))
 """
 
 
-def callgrind_count(cmd: list[str], cwd: Path) -> tuple[int, str]:
-    """Instructions a command executes under callgrind (its whole process), and its stdout."""
-    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", *cmd], cwd=cwd,
+# The function whose calls graindem's counts cover: one step of the engine, on the thread that runs it.
+GRAINDEM_STEP = "graindem_core::simulation::Simulation::one_step"
+
+
+def callgrind_count(cmd: list[str], cwd: Path, within: str | None = None) -> tuple[int, str]:
+    """Instructions a command executes under callgrind (its whole process, or only inside the
+    calls of the function `within`), and its stdout."""
+    toggle = [f"--toggle-collect={within}"] if within else []
+    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", *toggle, *cmd], cwd=cwd,
                          capture_output=True, text=True)
     found = re.search(r"Collected : (\d+)", out.stderr)
     if out.returncode != 0 or found is None:
         raise RuntimeError(f"{cmd[0]} under callgrind failed: {out.stderr[-2000:]} {out.stdout[-2000:]}")
+    if within and int(found.group(1)) == 0:
+        raise RuntimeError(f"{cmd[0]} under callgrind: no instructions inside {within} (inlined, or renamed?)")
     return int(found.group(1)), out.stdout
 
 
@@ -481,7 +492,7 @@ def instruction_table(exe: str, scene: str, n: int, settle: int, steps: int) -> 
                      for k in (steps, 3 * steps)})
         progress(f"counting under callgrind, two runs at a time: {steps} and {3 * steps} steps of each code")
         with ThreadPoolExecutor(max_workers=2) as pool:
-            counted = dict(zip(runs, pool.map(lambda cmd: callgrind_count(cmd, d), runs.values())))
+            counted = dict(zip(runs, pool.map(lambda run: callgrind_count(runs[run], d, GRAINDEM_STEP if run[0] == "graindem" else None), runs)))
         contacts = {"LIGGGHTS 3.8": liggghts_result(d, None, None, f"log.count{3 * steps}")["contacts_per_sphere"],
                     "graindem": float(counted[("graindem", 3 * steps)][1].split()[-1])}
     per = {code: (counted[(code, 3 * steps)][0] - counted[(code, steps)][0]) / (2 * steps * spheres) for code in contacts}

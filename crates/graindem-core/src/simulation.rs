@@ -544,6 +544,7 @@ impl Simulation {
         }
     }
 
+    #[inline(never)] // the peer bench counts the instructions of its calls (benches/peer)
     fn one_step(&mut self, team: &Team) -> Result<(), SimError> {
         // The bodies' first half kick and drift happen in the force computation's first pass.
         self.advance_walls();
