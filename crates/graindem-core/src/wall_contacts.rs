@@ -177,11 +177,16 @@ pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut
 
 /// A sphere's contacts `last` replaced by `fresh`: in place when as many (most steps), else
 /// with room for just as many (most spheres at a wall touch one; a vector's first growth
-/// would make room for four).
+/// would make room for four). None or one, the commonest, are copied without a call to
+/// `memcpy` (a call for every sphere in reach, 19 instructions each on a bed of grains).
 #[inline(always)]
 fn replace_contacts(last: &mut SphereWallContacts, fresh: &[WallContact]) {
     if last.len() == fresh.len() {
-        last.copy_from_slice(fresh);
+        match (&mut last[..], fresh) {
+            ([], []) => {}
+            ([l], [f]) => *l = *f,
+            (l, f) => l.copy_from_slice(f),
+        }
     } else {
         last.clear();
         if last.capacity() < fresh.len() {
