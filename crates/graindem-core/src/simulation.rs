@@ -383,7 +383,14 @@ impl Simulation {
     pub fn remove_bodies(&mut self, ids: &[u64]) -> Result<f64, SimError> {
         let wanted: std::collections::HashSet<u64> = ids.iter().copied().collect();
         let b = &self.particles.bodies;
-        let keep: Vec<usize> = (0..b.len()).filter(|&i| !wanted.contains(&b.id[i])).collect();
+        let (mut keep, mut mass) = (Vec::with_capacity(b.len()), 0.0);
+        for i in 0..b.len() {
+            if wanted.contains(&b.id[i]) {
+                mass += b.mass[i];
+            } else {
+                keep.push(i);
+            }
+        }
         if b.len() - keep.len() != wanted.len() {
             let missing = ids.iter().find(|&&id| self.body_index(id).is_none()).expect("a wanted id is missing");
             return Err(SimError::InvalidInput(format!("remove_bodies: no body with id {missing} is in the run ({} bodies)", b.len())));
@@ -391,7 +398,6 @@ impl Simulation {
         if wanted.is_empty() {
             return Ok(0.0);
         }
-        let mass = (0..b.len()).filter(|&i| wanted.contains(&b.id[i])).map(|i| b.mass[i]).sum();
         self.keep_bodies(&keep);
         self.rebuild_requested = true;
         self.forces_valid = false;

@@ -6,18 +6,10 @@ from itertools import combinations
 import numpy as np
 import pandas as pd
 
+from graindem.plotting import new_figure
+
 __all__ = ["rsm_contours", "observed_vs_predicted", "size_effect", "probability_plots", "drop_weight_fit",
            "repose_fit", "compression_curves"]
-
-
-def _figure(ncols=1, nrows=1, size=(5.0, 4.0)):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False)
-    return fig, axes.ravel()
 
 
 def rsm_contours(surface, labels, marks: dict[str, dict]):
@@ -26,7 +18,7 @@ def rsm_contours(surface, labels, marks: dict[str, dict]):
     marks: legend label -> point (actual units) drawn on every panel.
     """
     pairs = list(combinations(range(len(surface.factors)), 2))
-    fig, axes = _figure(len(pairs), 1, (4.6, 4.0))
+    fig, axes = new_figure(len(pairs), 1, (4.6, 4.0))
     centre = {f: 0.5 * sum(surface.ranges[f]) for f in surface.factors}
     for ax, (i, j) in zip(axes, pairs):
         fi, fj = surface.factors[i], surface.factors[j]
@@ -58,7 +50,7 @@ def parity_axes(ax, xlabel: str, ylabel: str, *values) -> None:
 
 
 def observed_vs_predicted(observed, fitted, printed):
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     ax.plot(observed, fitted, "o", label="least squares fit to Table 4")
     ax.plot(observed, printed, "x", label="Eq 15 as printed")
     parity_axes(ax, "angle of repose, Table 4 (deg)", "model (deg)", observed, printed)
@@ -69,7 +61,7 @@ def size_effect(d_mm, e50, curves: dict[str, tuple]):
     """E50 against size with Eq 3 curves: name -> (e_inf J/kg, d0 m, phi)."""
     from graindem import tavares
 
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     ax.plot(d_mm, e50, "ko", label="Table 6")
     grid = np.linspace(min(d_mm) * 0.95, max(d_mm) * 1.05, 200)
     for name, (e_inf, d0, phi) in curves.items():
@@ -86,7 +78,7 @@ def probability_plots(classes: list[tuple[str, np.ndarray, object]]):
     from graindem import tavares
     from graindem.lab.compression import rank_probability
 
-    fig, axes = _figure(len(classes), 1, (3.6, 3.4))
+    fig, axes = new_figure(len(classes), 1, (3.6, 3.4))
     for ax, (name, energies, fit) in zip(axes, classes):
         E = np.sort(energies)
         ax.plot(E, rank_probability(E), "o", ms=4, label="Eq 17")
@@ -102,7 +94,7 @@ def probability_plots(classes: list[tuple[str, np.ndarray, object]]):
 
 
 def drop_weight_fit(table, fit):
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     ax.step(table["impact"], table["probability"], where="post", label="synthetic drop-weight counts")
     ax.plot(fit.impacts, fit.predicted, "-", label=f"Eq 1-2, 5-6 with γ = {fit.gamma:.2f}")
     ax.set_xlabel("impact number")
@@ -112,7 +104,7 @@ def drop_weight_fit(table, fit):
 
 
 def repose_fit(image, result):
-    fig, (ax,) = _figure(size=(6.0, 4.0))
+    fig, (ax,) = new_figure(size=(6.0, 4.0))
     ax.imshow(image, cmap="gray")
     h = image.shape[0]
     for flank in result.flanks:
@@ -125,7 +117,7 @@ def repose_fit(image, result):
 
 def compression_curves(curves: list[tuple[str, np.ndarray, np.ndarray, float, float]]):
     """A few force-displacement curves with their detected fracture points (mm, N)."""
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     for name, x, f, xc, fc in curves:
         line, = ax.plot(x, f, lw=0.8, label=name)
         ax.plot(xc, fc, "o", color=line.get_color())

@@ -24,6 +24,7 @@ from graindem.experiments.physics import SECTIONS
 from graindem.experiments.running import run_until, setup_output, start_run
 from graindem.lab.compression import CURVE_COLUMNS, fracture_energy, fracture_point
 from graindem.lab.readers import read_table
+from graindem.plotting import new_figure
 
 __all__ = ["FIELDS", "COMPARE_FIELDS", "run", "compare_curves"]
 
@@ -115,12 +116,7 @@ def _experimental_curve(cmp: dict):
 
 
 def _figure(disp, force, metrics, experiment):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, (ax,) = new_figure(size=(6, 4))
     ax.plot(disp * 1e3, force, "b-", label="simulation")
     if experiment is not None:
         ax.plot(experiment[1] * 1e3, experiment[2], "k-", lw=0.8, alpha=0.7, label=f"experiment {experiment[0]}")

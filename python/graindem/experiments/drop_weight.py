@@ -20,6 +20,7 @@ from graindem.experiments.config import Field, known_sections, quick_scale, read
 from graindem.experiments.physics import SECTIONS
 from graindem.experiments.running import run_until, setup_output, start_run
 from graindem.lab.drop_weight import collision_energy_ratio, impact_energy, plane_strain_modulus
+from graindem.plotting import new_figure
 
 __all__ = ["FIELDS", "run"]
 
@@ -137,12 +138,7 @@ def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dic
         "grain_fit": factory.fit_summary(),
     }
     if folder is not None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(figsize=(5, 4))
+        fig, (ax,) = new_figure()
         ax.step(numbers, probability, where="post")
         ax.set_xlabel("impact number")
         ax.set_ylabel("probability of breakage")

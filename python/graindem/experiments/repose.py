@@ -37,6 +37,7 @@ from graindem.experiments.config import Field, known_sections, quick_scale, read
 from graindem.experiments.grains import GrainFactory, random_orientations
 from graindem.experiments.physics import SECTIONS
 from graindem.experiments.running import run_until, setup_output, start_run
+from graindem.plotting import new_figure
 
 __all__ = ["FIELDS", "run", "pile_angle", "pile_angles"]
 
@@ -188,13 +189,8 @@ def pile_angles(positions, config: dict, grain_length: float, grain_thickness: f
 
 
 def _figure(p, x, z, r, piles, floor_z):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     lu, ll, s = p["upper_length"], p["lower_length"], p["opening"]
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, (ax,) = new_figure(size=(7, 5))
     ax.scatter(x * 1e3, z * 1e3, s=(r * 1e3) ** 2 * 6, c="tan", edgecolors="k", linewidths=0.2)
     k = 1e3
     top = floor_z + p["upper_height"]
@@ -215,13 +211,8 @@ def _figure(p, x, z, r, piles, floor_z):
 
 def _history_figure(series, t_open, rest_ke):
     """Kinetic energy against the rest threshold, and the piles' angles as they form."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     t = np.asarray(series["time_s"])
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, (top, bottom) = new_figure(1, 2, (7, 3), sharex=True)
     top.semilogy(t, series["kinetic_energy_J"], "k-", lw=1)
     top.axhline(rest_ke, color="r", ls="--", lw=1, label="at rest below")
     top.axvline(t_open, color="0.5", lw=1, label="baffle pulled")

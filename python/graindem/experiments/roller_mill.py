@@ -42,8 +42,9 @@ from graindem.experiments.config import Field, known_sections, quick_scale, read
 from graindem.experiments.grains import random_orientations
 from graindem.experiments.physics import SECTIONS
 from graindem.experiments.running import run_until, setup_output, start_run
+from graindem.plotting import new_figure
 
-__all__ = ["FIELDS", "SIEVES_MM", "Rolls", "add_rolls", "nip_angle", "run"]
+__all__ = ["FIELDS", "SIEVES_MM", "Rolls", "add_rolls", "draw_passing", "nip_angle", "run"]
 
 FIELDS = {
     "roll_diameter": Field(dimension="length", unit="mm", min=1e-3, max=2.0, default=0.25),
@@ -344,33 +345,30 @@ def _result(sim, p, rolls, feed, series, product, emptied, seed, factory, folder
     return result
 
 
-def _psd_figure(result: dict):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.semilogx(result["sieves_mm"], np.array(result["feed_passing"], float), "k--o", ms=3, label="feed")
-    if result["product_passing"] is not None:   # None (finer than d_min): not drawn
-        ax.semilogx(result["sieves_mm"], np.array(result["product_passing"], float), "b-o", ms=3,
-                    label="product (through the nip)")
+def draw_passing(ax, sieves_mm, feed_passing, products: dict) -> None:
+    """The feed's and each product's (label -> passing) cumulative mass fraction passing at the
+    sieves (mm), on a log axis. A product without a distribution (None) is not drawn, nor are
+    its sieves finer than d_min (None)."""
+    ax.semilogx(sieves_mm, np.array(feed_passing, float), "k--o", ms=3, label="feed")
+    for label, passing in products.items():
+        if passing is not None:
+            ax.semilogx(sieves_mm, np.array(passing, float), "-o", ms=3, lw=0.9, label=label)
     ax.minorticks_off()
-    ax.set_xticks(result["sieves_mm"], [f"{d:g}" for d in result["sieves_mm"]], rotation=45)
+    ax.set_xticks(sieves_mm, [f"{d:g}" for d in sieves_mm], rotation=45)
     ax.set_xlabel("sieve size (mm, volume-equivalent diameter)")
     ax.set_ylabel("cumulative mass fraction passing")
     ax.set_ylim(0, 1.02)
-    ax.legend()
+    ax.legend(fontsize=7)
+
+
+def _psd_figure(result: dict):
+    fig, (ax,) = new_figure(size=(6, 4))
+    draw_passing(ax, result["sieves_mm"], result["feed_passing"], {"product (through the nip)": result["product_passing"]})
     return fig
 
 
 def _loads_figure(series: dict):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a, b) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+    fig, (a, b) = new_figure(1, 2, (6, 2.5), sharex=True)
     t = 1e3 * np.array(series["time_s"])
     a.plot(t, series["force_fast_N"], label="fast roll")
     a.plot(t, series["force_slow_N"], label="slow roll")

@@ -3,21 +3,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from graindem.calibrate.figures import _figure, parity_axes
+from graindem.calibrate.figures import parity_axes
+from graindem.experiments.roller_mill import draw_passing
+from graindem.plotting import new_figure
 
 __all__ = ["design_fit", "verification", "compression_vs_experiment", "milling_sizes"]
 
 
 def design_fit(observed, predicted, uncertainty):
     """Simulated angle of each design run against the response surface's prediction."""
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     ax.errorbar(observed, predicted, xerr=uncertainty, fmt="o", ms=4, label="design runs")
     parity_axes(ax, "simulated angle of repose (deg)", "response surface (deg)", observed, predicted)
     return fig
 
 
 def verification(angles, measured_mean, measured_sd, predicted, interval):
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     x = np.arange(1, len(angles) + 1)
     ax.plot(x, angles, "o", label="verification replicates")
     ax.axhspan(measured_mean - measured_sd, measured_mean + measured_sd, color="C1", alpha=0.2,
@@ -33,7 +35,7 @@ def verification(angles, measured_mean, measured_sd, predicted, interval):
 
 def compression_vs_experiment(runs, experimental):
     """Simulated force-displacement curves over the experimental one (mm, N)."""
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     ax.plot(experimental["displacement_mm"], experimental["force_N"], "k-", lw=1.5,
             label=f"experiment, grain {experimental['grain'][0]}")
     for run in runs:
@@ -47,16 +49,6 @@ def compression_vs_experiment(runs, experimental):
 
 def milling_sizes(sieves_mm, feed_passing, runs):
     """Cumulative passing of the feed and of each milling run's product at the sieves (mm)."""
-    fig, (ax,) = _figure()
-    ax.semilogx(sieves_mm, np.array(feed_passing, float), "k--o", ms=3, label="feed")
-    for run in runs:
-        if run.get("product_passing") is not None:   # None at a sieve finer than d_min: not drawn
-            ax.semilogx(sieves_mm, np.array(run["product_passing"], float), "-o", ms=3, lw=0.9,
-                        label=f"product, seed {run['seed']}")
-    ax.minorticks_off()
-    ax.set_xticks(sieves_mm, [f"{d:g}" for d in sieves_mm], rotation=45)
-    ax.set_xlabel("sieve size (mm, volume-equivalent diameter)")
-    ax.set_ylabel("cumulative mass fraction passing")
-    ax.set_ylim(0, 1.02)
-    ax.legend(fontsize=7)
+    fig, (ax,) = new_figure()
+    draw_passing(ax, sieves_mm, feed_passing, {f"product, seed {run['seed']}": run.get("product_passing") for run in runs})
     return fig
