@@ -521,7 +521,10 @@ impl Simulation {
         }
         self.check_ready()?;
         if !self.forces_valid {
-            self.compute_forces(team, None)?;
+            // The steps' own probe is in their kicks, which these forces go without.
+            if self.first_non_finite().is_some() || self.compute_forces(team, None)? {
+                return Err(self.non_finite_error());
+            }
             self.forces_valid = true;
         }
         for k in 0..steps {
@@ -568,10 +571,16 @@ impl Simulation {
         Ok(())
     }
 
-    fn non_finite_error(&self) -> SimError {
+    /// The first body whose position, velocity, spin or orientation is not finite.
+    fn first_non_finite(&self) -> Option<usize> {
         let b = &self.particles.bodies;
         let finite = |i: usize| is_finite(b.pos[i]) && is_finite(b.vel[i]) && is_finite(b.omega[i]) && b.orient[i].iter().all(|x| x.is_finite());
-        let i = (0..b.len()).find(|&i| !finite(i)).unwrap_or(0);
+        (0..b.len()).find(|&i| !finite(i))
+    }
+
+    fn non_finite_error(&self) -> SimError {
+        let b = &self.particles.bodies;
+        let i = self.first_non_finite().unwrap_or(0);
         SimError::Unstable(format!(
             "non-finite state at step {}, time {:.6e} s: body id {} has position {:?}, velocity {:?}, spin {:?}",
             self.step, self.time, b.id[i], b.pos[i], b.vel[i], b.omega[i]
@@ -1191,6 +1200,16 @@ mod tests {
                         Err(SimError::Unstable(m)) => assert!(m.contains("non-finite") && m.contains(&format!("body id {id} ")), "{m}"),
                         other => panic!("body {body} (spin {spin}, {threads} threads): {:?}", other.map(|_| ())),
                     }
+                }
+                // A position no longer finite before the run's first forces (they are worked
+                // out anew, as after bodies were removed): refused before any step is taken.
+                let mut run = sim.clone();
+                run.particles.bodies.pos[body] = bad;
+                run.forces_valid = false;
+                let (id, step) = (run.particles.bodies.id[body], run.step);
+                match pool.install(|| run.run(3, |_, _| true)) {
+                    Err(SimError::Unstable(m)) => assert!(m.contains("non-finite") && m.contains(&format!("body id {id} ")) && run.step == step, "{m} (step {})", run.step),
+                    other => panic!("body {body} (position, {threads} threads): {:?}", other.map(|_| ())),
                 }
             }
         }
