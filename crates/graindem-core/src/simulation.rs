@@ -642,11 +642,11 @@ impl Simulation {
         let (items, skin) = (self.pieces.items, self.skin);
         let stale = sphere_view::refresh(team, &mut self.particles, &mut self.views, &self.nlist.ref_pos, skin, items, false, drift, self.gravity, &mut self.refresh_balance, self.nlist.builds);
         // A build may have reordered the spheres, or bodies changed before it: their views
-        // are then made anew. An update moves no sphere. A sphere flung to infinity by a
-        // blown-up contact is stale at once, and no grid of cells holds it: the step ends
-        // there as non-finite (its body is named by the caller).
+        // are then made anew. An update moves no sphere. A body flung to infinity by a
+        // blown-up contact leaves its spheres stale at once, and no grid of cells holds them:
+        // the step ends there as non-finite (the body is named by the caller).
         if stale || self.rebuild_requested {
-            if !self.particles.spheres.pos.iter().all(|&p| is_finite(p)) {
+            if self.first_non_finite().is_some() {
                 return Ok(true);
             }
             if self.rebuild_list() {
