@@ -2,6 +2,7 @@
 decks that settle and restore each scene for the instruction counts, graindem's counted run on a
 checkpoint, and the measure of a bed that compares the two codes' beds."""
 import importlib.util
+import os
 import re
 import subprocess
 import sys
@@ -183,3 +184,18 @@ def test_progress_goes_to_stderr_with_the_time_since_the_start(bench, capsys):
     out, err = capsys.readouterr()
     assert out == ""
     assert re.fullmatch(r"\[ +\d+ s\] round 1 of 3: LIGGGHTS on one core, 2000 steps\n", err), err
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="a round trip needs two cores")
+def test_the_core_round_trip_is_measured(bench):
+    # The example's two threads pass one cache line back and forth: some tens to hundreds of
+    # nanoseconds on any multi-core machine. Under a nanosecond is no round trip at all; 100 us
+    # would be the two threads taking turns on one core (each turn a time slice), not a latency.
+    ns = bench.round_trip_probe()()
+    assert 1.0 < ns < 1e5, ns
+
+
+def test_without_cargo_there_is_no_round_trip(bench, monkeypatch, capsys):
+    monkeypatch.setattr(bench.shutil, "which", lambda name: None)
+    assert bench.round_trip_probe()() is None
+    assert "core_round_trip did not build" in capsys.readouterr().err

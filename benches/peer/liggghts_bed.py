@@ -10,7 +10,11 @@ LIGGGHTS on one core and graindem stay alive side by side after settling (togeth
 each) and take their windows in turns: each round times LIGGGHTS, graindem on one thread and
 graindem on two, one after the other, alone on the machine. Each code's best window is its
 speed, the slowest is shown beside it, and the ratios are also given round by round (their
-median). LIGGGHTS on two MPI ranks runs on its own afterwards (a waiting rank would spin). The
+median). Just before each two-thread window the core-to-core round trip is measured (the example
+core_round_trip, built with cargo): on a virtual machine the host moves the two cores about, the
+latency of a hand-off between them with them (75 to 640 ns within minutes on this project's
+machine), and a two-thread step, which hands its loops over and back, follows it; the two-thread
+ratio is printed round by round beside it. LIGGGHTS on two MPI ranks runs on its own afterwards (a waiting rank would spin). The
 beds are compared, so that the throughputs are for the same physics: at the same age, each
 code's spheres (LIGGGHTS' dump, graindem's positions) go through one function that gives the
 spheres in contact per sphere, their mean overlap and the floor's load over the weight (the
@@ -94,6 +98,22 @@ def progress(what: str) -> None:
     """A line on stderr as each phase of a long run begins, with the seconds since the start
     (the table on stdout stays as it is)."""
     print(f"[{time.monotonic() - STARTED:7.0f} s] {what}", file=sys.stderr, flush=True)
+
+
+def round_trip_probe():
+    """A function giving the machine's core-to-core round trip now (ns, the example
+    core_round_trip, built here once), or None without cargo or a second core: a two-thread step
+    hands its loops over and back, and on a virtual machine that latency moves as the host
+    places the cores."""
+    root = HERE.parent.parent
+    build = ["cargo", "build", "--release", "-q", "-p", "graindem-core", "--example", "core_round_trip"]
+    if (os.cpu_count() or 1) < 2:
+        return lambda: None
+    if shutil.which("cargo") is None or subprocess.run(build, check=False, cwd=root).returncode != 0:
+        print("no core-to-core round trips: the example core_round_trip did not build", file=sys.stderr)
+        return lambda: None
+    exe = root / "target" / "release" / "examples" / "core_round_trip"
+    return lambda: float(subprocess.run([exe], capture_output=True, text=True, check=True).stdout)
 
 
 def ensure_tool(name: str) -> str:
@@ -297,11 +317,12 @@ def wait_for(path: Path, children: list[Child]) -> None:
         time.sleep(POLL)
 
 
-def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: int) -> tuple[dict, dict, dict]:
+def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: int, round_trip) -> tuple[dict, dict, dict]:
     """LIGGGHTS on one core and graindem settle side by side (one core each), then take their
     timed windows in turns, alone on the machine: per round LIGGGHTS, graindem on one thread,
-    graindem on two (the order reversed every other round). LIGGGHTS', graindem's one-thread
-    and two-thread results."""
+    graindem on two (the order reversed every other round), the core-to-core round trip
+    (`round_trip()`) measured just before each two-thread window. LIGGGHTS', graindem's
+    one-thread and two-thread results."""
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         liggghts_deck(d, scene, n, settle, steps, repeat, turns=True)
@@ -310,7 +331,7 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
         progress(f"{scene_label(scene, n)}: LIGGGHTS and graindem settling side by side ({settle} steps, one core each)")
         for settled in ("settled", "settled_g"):
             wait_for(d / settled, [lig, gd_child])
-        g_turn = 0
+        g_turn, trips = 0, []
         for k in range(1, repeat + 1):
             turns = ["lig", 1, 2] if k % 2 else [2, 1, "lig"]
             for who in turns:
@@ -320,6 +341,8 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
                     (d / f"go_{k}").touch()
                     wait_for(d / f"done_{k}", [lig, gd_child])
                 else:
+                    if who == 2:
+                        trips.append(round_trip())
                     g_turn += 1
                     # Written under another name and renamed: the child must not read it half written.
                     (d / "go_next").write_text(str(who))
@@ -337,7 +360,7 @@ def run_in_turns(exe: str, scene: str, n: int, settle: int, steps: int, repeat: 
         measure_beds(lig1, g, np.load(d / "graindem_bed.npy"), np.loadtxt(d / "bed.dump", skiprows=9)[:, 1:])
         # Round 1 gives graindem's first window to one thread: its peak then is the one-thread run's.
         g1 = {**g, "seconds": g["seconds"]["1"], "rss_mb": g["rss_one_thread_mb"]}
-        g2 = {**g, "seconds": g["seconds"]["2"], "rss_mb": gd_child.peak}
+        g2 = {**g, "seconds": g["seconds"]["2"], "rss_mb": gd_child.peak, "round_trip_ns": trips}
         return lig1, g1, g2
 
 
@@ -384,10 +407,10 @@ def check_measure(g: dict, spheres: int) -> None:
                            f"{engine[0]:.4f} contacts per sphere, mean overlap {engine[1]:.6e} m")
 
 
-def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) -> bool:
+def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str, round_trip) -> bool:
     """Runs the scene and prints its table; returns whether the beds are the same (always true
     for the grains, whose beds are only statistically the same)."""
-    lig1, g1, g2 = run_in_turns(exe, scene, n, settle, steps, repeat)
+    lig1, g1, g2 = run_in_turns(exe, scene, n, settle, steps, repeat, round_trip)
     rows = [("LIGGGHTS 3.8", 1, lig1)]
     if shutil.which("mpirun"):
         rows.append(("LIGGGHTS 3.8 (MPI)", 2, run_liggghts(exe, scene, n, settle, steps, 2, repeat)))
@@ -407,6 +430,10 @@ def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str) ->
     print(f"graindem/LIGGGHTS (1 core): {t_lig1 / t_g1:.2f}x best windows, {median[0]:.2f}x median of the rounds "
           f"({', '.join(f'{x:.2f}' for x in per_round[0])}); graindem 2 threads / 1 thread: {t_g1 / t_g2:.2f}x best, "
           f"{median[1]:.2f}x median ({', '.join(f'{x:.2f}' for x in per_round[1])})")
+    if None not in g2["round_trip_ns"]:
+        rounds = zip(g1["seconds"], g2["seconds"], g2["round_trip_ns"])
+        print("graindem 2 threads / 1 thread round by round, with the core-to-core round trip just before the two-thread "
+              "window: " + ", ".join(f"{a / b:.2f}x ({ns:.0f} ns)" for a, b, ns in rounds))
     print(f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f} (graindem's on one thread, before its first window on "
           f"two; the process's whole peak, after both, is the two-thread row's); "
           f"graindem's process before any particle: {g1['rss_before_particles_mb']:.0f} MB")
@@ -542,7 +569,8 @@ def main() -> None:
         ensure_tool("valgrind")
         same = [instruction_table(exe, scene, n, settle, args.count_steps) for scene, n, settle in scenes]
     else:
-        same = [table(scene, n, settle, args.steps, args.repeat, exe) for scene, n, settle in scenes]
+        round_trip = round_trip_probe()
+        same = [table(scene, n, settle, args.steps, args.repeat, exe, round_trip) for scene, n, settle in scenes]
         print(f"load average {os.getloadavg()[0]:.2f} at the end")
     if not all(same):
         sys.exit("the two codes' beds differ (see above): their figures are not for the same physics")
