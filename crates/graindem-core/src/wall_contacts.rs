@@ -136,19 +136,64 @@ pub(crate) struct WallScratch {
     hits: Vec<WallHit>,
     /// One sphere's wall contacts of this step, before they replace its last step's.
     fresh: Vec<WallContact>,
-    /// The loads this thread's spheres put on the walls this step, in sphere order, for
-    /// [`wall_loads`].
-    loads: Vec<WallLoad>,
+    /// The loads this thread's spheres put on the walls this step, for [`wall_loads`].
+    loads: PartLoads,
 }
 
-/// What one wall contact puts on its wall: the reaction and its torque about the wall's pivot.
-/// Formed where the contact is, so that [`wall_loads`] reads these few numbers, not the
-/// spheres' contacts: those stay in the cache of the thread that rewrites them next step.
-#[derive(Clone, Copy)]
+/// Spheres whose loads on a wall are summed together before they join the wall's total: runs
+/// of consecutive spheres fixed by their indices, not by where the threads' parts are cut, so
+/// the totals are the same bits on any number of threads.
+const LOAD_CHUNK: usize = 64;
+
+/// Loads on one wall from one chunk of spheres: the reaction and its torque about the wall's
+/// pivot, of one contact or summed over the chunk's contacts in sphere order.
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct WallLoad {
+    chunk: u32,
     wall: u32,
     force: Vec3,
     torque: Vec3,
+}
+
+/// A part's loads on the walls, in sphere order: for each chunk wholly within the part each
+/// wall's sum, for a chunk it shares with another part each load. The caller reads these few
+/// sums, not a load for every contact: it used to, and the other thread then fetched those
+/// lines back to write the next step's (its grain bed's two-thread step 7 % slower where the
+/// two cores were far apart, 2.8 % where they were close; measured).
+#[derive(Clone, Default)]
+struct PartLoads {
+    records: Vec<WallLoad>,
+    /// The part's spheres, and all the spheres there are.
+    spheres: std::ops::Range<usize>,
+    total: usize,
+    /// The chunk of the last load, where its records begin, and whether it lies wholly within
+    /// the part (its loads are then summed here).
+    chunk: usize,
+    chunk_start: usize,
+    within: bool,
+}
+
+impl PartLoads {
+    fn start(&mut self, spheres: std::ops::Range<usize>, total: usize) {
+        self.records.clear();
+        (self.spheres, self.total, self.chunk) = (spheres, total, usize::MAX);
+    }
+
+    /// Adds sphere s's load on wall `wall`; the spheres come in ascending order.
+    #[inline]
+    fn add(&mut self, s: usize, wall: u32, force: Vec3, torque: Vec3) {
+        let chunk = s / LOAD_CHUNK;
+        if chunk != self.chunk {
+            let (first, end) = (chunk * LOAD_CHUNK, ((chunk + 1) * LOAD_CHUNK).min(self.total));
+            (self.chunk, self.chunk_start, self.within) = (chunk, self.records.len(), first >= self.spheres.start && end <= self.spheres.end);
+        } else if self.within {
+            if let Some(r) = self.records[self.chunk_start..].iter_mut().find(|r| r.wall == wall) {
+                (r.force, r.torque) = (add(r.force, force), add(r.torque, torque));
+                return;
+            }
+        }
+        self.records.push(WallLoad { chunk: chunk as u32, wall, force, torque });
+    }
 }
 
 /// The wall contacts of a part's spheres, from sphere `s0` on, replacing their last step's in
@@ -164,7 +209,7 @@ pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut
     let near = ws.visit.map(|near| &near[near.partition_point(|&s| (s as usize) < s0)..near.partition_point(|&s| (s as usize) < s0 + contacts.len())]);
     let visits = near.map_or(contacts.len(), <[u32]>::len);
     let WallScratch { mesh, hits, fresh, loads } = scratch;
-    loads.clear();
+    loads.start(s0..s0 + contacts.len(), ctx.views.len());
     let mut too_deep = false;
     for n in 0..visits {
         let k = near.map_or(n, |near| near[n] as usize - s0);
@@ -201,7 +246,7 @@ fn replace_contacts(last: &mut SphereWallContacts, fresh: &[WallContact]) {
 /// an overlap is too deep.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut Vec<WallLoad>) -> bool {
+fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut PartLoads) -> bool {
     let near = ws.near[s];
     if near == 0 && !ws.test_all {
         return false;
@@ -216,20 +261,20 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallC
         while todo != 0 {
             let wi = todo.trailing_zeros() as usize;
             todo &= todo - 1;
-            too_deep |= wall_contacts_of(ctx, ws, wi, v, last, mesh, hits, fresh, loads);
+            too_deep |= wall_contacts_of(ctx, ws, wi, s, v, last, mesh, hits, fresh, loads);
         }
     } else {
         for wi in (0..ws.walls.len()).filter(|&wi| wi >= 64 || tested & (1 << wi) != 0) {
-            too_deep |= wall_contacts_of(ctx, ws, wi, v, last, mesh, hits, fresh, loads);
+            too_deep |= wall_contacts_of(ctx, ws, wi, s, v, last, mesh, hits, fresh, loads);
         }
     }
     too_deep
 }
 
-/// [`find_wall_contacts`] with wall `wi`, for sphere view `v`.
+/// [`find_wall_contacts`] with wall `wi`, for sphere s (view `v`).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut Vec<WallLoad>) -> bool {
+fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, s: usize, v: &SphereView, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut PartLoads) -> bool {
     let w = &ws.walls[wi];
     if !w.enabled {
         return false;
@@ -267,30 +312,35 @@ fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, v: &SphereView, las
         let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
         fresh.push(WallContact { wall: wi as u32, feature: hit.feature, history, force: f.force, torque_body, rolling, point, energy });
         let on_wall = scale(f.force, -1.0);
-        loads.push(WallLoad { wall: wi as u32, force: on_wall, torque: cross(sub(point, ws.now[wi].pivot), on_wall) });
+        loads.add(s, wi as u32, on_wall, cross(sub(point, ws.now[wi].pivot), on_wall));
     }
     too_deep
 }
 
-/// The walls' loads: the reaction of each wall contact, added in sphere order (the parts'
-/// `scratch` in order, each in its spheres' order: the same sums on any number of threads).
+/// The walls' loads from the parts' `scratch`, in part order: each wall's load is the sum, in
+/// chunk order, of its chunks' sums, each a sum in sphere order (see [`LOAD_CHUNK`]). A part
+/// hands over the sums of its own chunks and the loads of those it shares, which are summed
+/// here: the same additions in the same order whatever the parts.
 pub(crate) fn wall_loads<'a>(walls: &mut [Wall], scratch: impl IntoIterator<Item = &'a WallScratch>) {
     for w in walls.iter_mut() {
         w.force = ZERO;
         w.torque = ZERO;
     }
-    // A wall's running sums stay in registers over a run of its own loads, and go back to the
-    // wall where another's begin: the same additions in the same order. Summed in the walls
-    // themselves, each addition waited for the last one's store to be read back (1.8 µs a step
-    // on a bed of 500 grains in a box, measured).
-    let mut loads = scratch.into_iter().flat_map(|s| &s.loads).peekable();
-    while let Some(first) = loads.next() {
-        let w = &mut walls[first.wall as usize];
-        let (mut force, mut torque) = (add(w.force, first.force), add(w.torque, first.torque));
-        while let Some(l) = loads.next_if(|l| l.wall == first.wall) {
-            (force, torque) = (add(force, l.force), add(torque, l.torque));
+    let mut records = scratch.into_iter().flat_map(|s| &s.loads.records).peekable();
+    let mut chunk_sums: Vec<WallLoad> = Vec::new();
+    while let Some(&first) = records.next() {
+        chunk_sums.clear();
+        chunk_sums.push(first);
+        while let Some(r) = records.next_if(|r| r.chunk == first.chunk) {
+            match chunk_sums.iter_mut().find(|c| c.wall == r.wall) {
+                Some(c) => (c.force, c.torque) = (add(c.force, r.force), add(c.torque, r.torque)),
+                None => chunk_sums.push(*r),
+            }
         }
-        (w.force, w.torque) = (force, torque);
+        for c in &chunk_sums {
+            let w = &mut walls[c.wall as usize];
+            (w.force, w.torque) = (add(w.force, c.force), add(w.torque, c.torque));
+        }
     }
 }
 
@@ -393,7 +443,7 @@ mod tests {
             let mut steps = Vec::new();
             for _ in 0..2 {
                 assert!(!part_walls(&ctx, &ws, 0, &mut contacts, &mut scratch));
-                let loads: Vec<(u32, Vec3, Vec3)> = scratch.loads.iter().map(|l| (l.wall, l.force, l.torque)).collect();
+                let loads: Vec<(u32, Vec3, Vec3)> = scratch.loads.records.iter().map(|l| (l.wall, l.force, l.torque)).collect();
                 steps.push((contacts.clone(), loads));
             }
             steps
@@ -513,30 +563,58 @@ mod tests {
     }
 
     #[test]
-    fn wall_loads_are_the_sums_in_sphere_order_across_parts() {
-        // Three parts' loads on three walls, in runs of one wall and switching every load,
-        // with values whose sums round differently in another order.
-        let load = |k: usize, wall: u32| {
-            let x = (k as f64 * 0.7).sin() * 10f64.powi(k as i32 % 7 - 3);
-            WallLoad { wall, force: [x, 1.0 / (1.0 + k as f64), -x * 3.1], torque: [1e-3 * x, x * x, 0.1 + x] }
+    fn wall_loads_are_the_same_bits_wherever_the_parts_are_cut() {
+        // 300 spheres' loads on three walls (a sphere may press on two), with values whose sums
+        // round differently in another grouping.
+        let (n, walls_of) = (300, |s: usize| -> Vec<u32> { [vec![0], vec![1, 2], vec![], vec![2], vec![0, 1]][s % 5].clone() });
+        let load = |s: usize, wall: u32| {
+            let x = ((s * 3 + wall as usize) as f64 * 0.7).sin() * 10f64.powi((s % 7) as i32 - 3);
+            (wall, [x, 1.0 / (1.0 + s as f64), -x * 3.1], [1e-3 * x, x * x, 0.1 + x])
         };
-        let walls_of = [0, 0, 0, 2, 2, 1, 2, 1, 0, 0, 1, 1, 1, 2, 0, 2, 2, 2];
-        let mut scratch = vec![WallScratch::default(), WallScratch::default(), WallScratch::default()];
-        for (k, &w) in walls_of.iter().enumerate() {
-            scratch[[0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2, 2][k]].loads.push(load(k, w));
-        }
         let plane = || Wall::new(WallShape::Plane(Plane { point: ZERO, normal: [0.0, 0.0, 1.0] }), 0);
-        let mut walls = vec![plane(), plane(), plane(), plane()];
-        walls[3].force = [1.0; 3]; // a wall without loads this step has none
-        wall_loads(&mut walls, &scratch);
-        for (wi, w) in walls.iter().enumerate() {
-            let (mut force, mut torque) = (ZERO, ZERO);
-            for l in scratch.iter().flat_map(|s| &s.loads).filter(|l| l.wall as usize == wi) {
-                (force, torque) = (add(force, l.force), add(torque, l.torque));
-            }
-            assert!(w.force == force && w.torque == torque, "wall {wi}: {:?} {:?} against {force:?} {torque:?}", w.force, w.torque);
+        let run = |cuts: &[usize]| {
+            let scratch: Vec<WallScratch> = cuts
+                .windows(2)
+                .map(|part| {
+                    let mut scratch = WallScratch::default();
+                    scratch.loads.start(part[0]..part[1], n);
+                    for s in part[0]..part[1] {
+                        for (wall, force, torque) in walls_of(s).into_iter().map(|w| load(s, w)) {
+                            scratch.loads.add(s, wall, force, torque);
+                        }
+                    }
+                    scratch
+                })
+                .collect();
+            let mut walls = vec![plane(), plane(), plane(), plane()];
+            walls[3].force = [1.0; 3]; // a wall without loads this step has none
+            wall_loads(&mut walls, &scratch);
+            (walls.iter().map(|w| (w.force, w.torque)).collect::<Vec<_>>(), scratch.iter().map(|s| s.loads.records.len()).sum::<usize>())
+        };
+        // One part: a sum for each wall of each chunk, not a load for every contact.
+        let (one, records) = run(&[0, n]);
+        let chunks = n.div_ceil(LOAD_CHUNK);
+        assert_eq!(records, chunks * 3);
+        // Cut inside a chunk, at a chunk's end, into a part smaller than a chunk, and into parts
+        // of a sphere each: the same bits.
+        for cuts in [vec![0, 100, n], vec![0, 128, n], vec![0, 70, 90, 250, n], (0..=n).collect()] {
+            assert_eq!(run(&cuts).0, one, "cuts {cuts:?}");
         }
-        let reversed = |wi: u32| scratch.iter().flat_map(|s| &s.loads).rev().filter(|l| l.wall == wi).fold(ZERO, |sum, l| add(sum, l.force));
-        assert!((0..3).any(|wi| reversed(wi) != walls[wi as usize].force), "the order of the sums shows in the bits");
+        // The definition: each wall's chunk sums in sphere order, added in chunk order.
+        for (wi, (force, torque)) in one.iter().enumerate() {
+            let (mut total_f, mut total_t) = (ZERO, ZERO);
+            for c in 0..chunks {
+                let loads: Vec<_> = (c * LOAD_CHUNK..((c + 1) * LOAD_CHUNK).min(n)).flat_map(|s| walls_of(s).into_iter().map(move |w| load(s, w))).filter(|l| l.0 as usize == wi).collect();
+                if let Some((first, rest)) = loads.split_first() {
+                    let (f, t) = rest.iter().fold((first.1, first.2), |(f, t), l| (add(f, l.1), add(t, l.2)));
+                    (total_f, total_t) = (add(total_f, f), add(total_t, t));
+                }
+            }
+            assert!(*force == total_f && *torque == total_t, "wall {wi}: {force:?} {torque:?} against {total_f:?} {total_t:?}");
+        }
+        // The grouping shows in the bits: one sum over all the spheres in order rounds differently.
+        let serial = |wi: u32| (0..n).flat_map(|s| walls_of(s).into_iter().map(move |w| load(s, w))).filter(|l| l.0 == wi).fold(ZERO, |f, l| add(f, l.1));
+        assert!((0..3).any(|wi| serial(wi) != one[wi as usize].0), "the chunks' grouping is what is tested");
+        assert_eq!(one[3], (ZERO, ZERO));
     }
 }
