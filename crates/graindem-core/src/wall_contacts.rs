@@ -327,7 +327,8 @@ pub(crate) fn wall_loads<'a>(walls: &mut [Wall], scratch: impl IntoIterator<Item
         w.torque = ZERO;
     }
     let mut records = scratch.into_iter().flat_map(|s| &s.loads.records).peekable();
-    let mut chunk_sums: Vec<WallLoad> = Vec::new();
+    // A chunk's walls: a few, kept inline (no allocation between the step's loops).
+    let mut chunk_sums: smallvec::SmallVec<[WallLoad; 4]> = smallvec::SmallVec::new();
     while let Some(&first) = records.next() {
         chunk_sums.clear();
         chunk_sums.push(first);
