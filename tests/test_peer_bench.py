@@ -199,3 +199,13 @@ def test_without_cargo_there_is_no_round_trip(bench, monkeypatch, capsys):
     monkeypatch.setattr(bench.shutil, "which", lambda name: None)
     assert bench.round_trip_probe()() is None
     assert "core_round_trip did not build" in capsys.readouterr().err
+
+
+def test_two_thread_rounds_are_told_apart_by_the_cores_placement(bench):
+    # Three rounds with the cores close, one far apart: each round's ratio beside its round
+    # trip, then the median of each group.
+    one, two, trips = [0.34, 0.35, 0.34, 0.36], [0.18, 0.19, 0.20, 0.30], [70.0, 75.0, 68.0, 450.0]
+    rounds, medians = bench.round_trip_lines(one, two, trips)
+    assert rounds.endswith("1.89x (70 ns), 1.84x (75 ns), 1.70x (68 ns), 1.20x (450 ns)"), rounds
+    assert medians.endswith("close 1.84x in 3 rounds; far apart 1.20x in 1 round"), medians
+    assert bench.round_trip_lines(one[:1], two[:1], trips[:1])[1].endswith("far apart in no round")

@@ -100,6 +100,26 @@ def progress(what: str) -> None:
     print(f"[{time.monotonic() - STARTED:7.0f} s] {what}", file=sys.stderr, flush=True)
 
 
+# A round trip this long means the host has put the two cores far apart: on this project's
+# machine the trips fell in two groups, 28-84 ns and 394-490 ns, with nothing between.
+FAR_NS = 200.0
+
+
+def round_trip_lines(one: list[float], two: list[float], trips: list[float]) -> list[str]:
+    """The two-thread ratio round by round (one-thread and two-thread seconds of each round)
+    beside the round trip measured before its two-thread window, and its median among the
+    rounds whose cores were close and among those where they were far apart."""
+    rounds = list(zip(one, two, trips))
+    lines = ["graindem 2 threads / 1 thread round by round, with the core-to-core round trip just before the two-thread "
+             "window: " + ", ".join(f"{a / b:.2f}x ({ns:.0f} ns)" for a, b, ns in rounds)]
+    medians = []
+    for label, far in (("close", False), ("far apart", True)):
+        ratios = [a / b for a, b, ns in rounds if (ns >= FAR_NS) == far]
+        medians.append(f"{label} {float(np.median(ratios)):.2f}x in {len(ratios)} round{'s' * (len(ratios) != 1)}" if ratios else f"{label} in no round")
+    lines.append(f"  its median with the cores close (round trip under {FAR_NS:.0f} ns) and far apart: " + "; ".join(medians))
+    return lines
+
+
 def round_trip_probe():
     """A function giving the machine's core-to-core round trip now (ns, the example
     core_round_trip, built here once), or None without cargo or a second core: a two-thread step
@@ -431,9 +451,7 @@ def table(scene: str, n: int, settle: int, steps: int, repeat: int, exe: str, ro
           f"({', '.join(f'{x:.2f}' for x in per_round[0])}); graindem 2 threads / 1 thread: {t_g1 / t_g2:.2f}x best, "
           f"{median[1]:.2f}x median ({', '.join(f'{x:.2f}' for x in per_round[1])})")
     if None not in g2["round_trip_ns"]:
-        rounds = zip(g1["seconds"], g2["seconds"], g2["round_trip_ns"])
-        print("graindem 2 threads / 1 thread round by round, with the core-to-core round trip just before the two-thread "
-              "window: " + ", ".join(f"{a / b:.2f}x ({ns:.0f} ns)" for a, b, ns in rounds))
+        print("\n".join(round_trip_lines(g1["seconds"], g2["seconds"], g2["round_trip_ns"])))
     print(f"peak RSS graindem/LIGGGHTS: {g1['rss_mb'] / lig1['rss_mb']:.2f} (graindem's on one thread, before its first window on "
           f"two; the process's whole peak, after both, is the two-thread row's); "
           f"graindem's process before any particle: {g1['rss_before_particles_mb']:.0f} MB")
