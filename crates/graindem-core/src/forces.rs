@@ -18,7 +18,7 @@ use crate::parallel::{split_mut, IntoParts, LoopPieces, PerPart, Team};
 use crate::part_balance::PartBalance;
 use crate::sphere_view::SphereView;
 use crate::state::Bodies;
-use crate::wall_contacts::{part_walls, SphereWallContacts, WallScratch, WallStep};
+use crate::wall_contacts::{part_walls, SphereWallContacts, WallOutput, WallScratch, WallStep};
 
 /// The contact pass's per-body constant rolling torques and the scratch of its parts, kept
 /// from step to step for their capacity.
@@ -243,10 +243,10 @@ pub(crate) fn contact_forces(
             let nb = sums.force.len();
             let (first, count, inertia, mass, orient, pos) = (&first[b0..b0 + nb], &count[b0..b0 + nb], &inertia[b0..b0 + nb], &mass[b0..b0 + nb], &orient[b0..b0 + nb], &pos[b0..b0 + nb]);
             let (vel, ang_mom, omega) = (&mut vel[..nb], &mut ang_mom[..nb], &mut omega[..nb]);
-            let mut probe = ZERO;
+            let (mut probe, mut outputs) = (ZERO, 0);
             for k in 0..nb {
-                let spheres = first[k] as usize - cuts[p]..(first[k] + count[k]) as usize - cuts[p];
-                let (fs, ts) = sums.finish(k, &wc[spheres], inertia[k], omega[k], ctx.dt);
+                let spheres = first[k] as usize..(first[k] + count[k]) as usize;
+                let (fs, ts) = sums.finish(k, scratch.outputs_of(spheres, &mut outputs), inertia[k], omega[k], ctx.dt);
                 if let Some(h) = ctx.kick {
                     integrate::kick_body(&mut vel[k], &mut ang_mom[k], &mut omega[k], fs, ts, mass[k], inertia[k], orient[k], h);
                     probe = add(probe, add(finite_probe(pos[k]), add(finite_probe(vel[k]), finite_probe(omega[k]))));
@@ -306,15 +306,15 @@ impl PartSums<'_> {
         (self.rolling[k], self.energy[k]) = (ZERO, 0.0);
     }
 
-    /// Body k's force and torque with its spheres' wall contacts `walls` added (its strain
+    /// Body k's force and torque with what its spheres' wall contacts give it (`walls`) added (its strain
     /// energy too). The constant rolling torques of all a body's contacts are limited together
     /// so they cannot reverse its spin (`omega`, smallest principal moment of `inertia`) within
     /// the step dt (each alone may, and with several contacts the overshoots compound into a
     /// growing oscillation).
     #[inline(always)]
-    fn finish(&mut self, k: usize, walls: &[SphereWallContacts], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3) {
+    fn finish(&mut self, k: usize, walls: &[WallOutput], inertia: Vec3, omega: Vec3, dt: f64) -> (Vec3, Vec3) {
         let (force, torque, rolling, energy) = (&mut self.force[k], &mut self.torque[k], &mut self.rolling[k], &mut self.energy[k]);
-        for c in walls.iter().flatten() {
+        for c in walls {
             *force = add(*force, c.force);
             *torque = add(*torque, c.torque_body);
             *rolling = add(*rolling, c.rolling);

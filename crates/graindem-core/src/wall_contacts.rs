@@ -15,23 +15,34 @@ use crate::math::*;
 use crate::pair_contacts::{inertia_about_contact, inv_mass_at, inv_mass_tangential, pair_params};
 use crate::sphere_view::SphereView;
 
-/// A contact of one sphere with a wall, with its history.
+/// A contact of one sphere with a wall: which wall and feature, and its history.
+///
+/// One cache line of its own: each sphere's contacts are a heap block of their own, rewritten
+/// every step by the thread whose part holds the sphere, and as a run goes on the blocks of
+/// spheres in different parts come to sit side by side. Sharing lines, the two threads wrote
+/// the same ones (a settled grain bed's two-thread run 15 % slower where the two cores were far
+/// apart, measured with the blocks shuffled). What a step makes of the contact for its body is
+/// kept apart, in the part's own scratch ([`WallOutput`]), so the line holds no more than this.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+#[repr(align(64))]
 pub struct WallContact {
     pub wall: u32,
     pub feature: u32,
     pub history: ContactHistory,
-    #[serde(skip)]
+}
+
+const _: () = assert!(std::mem::size_of::<WallContact>() == 64, "a wall contact is one cache line");
+
+/// What one wall contact gives its sphere's body this step, in the part's scratch in sphere
+/// order: force, torque and strain energy ([`crate::forces`] adds them to the body).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct WallOutput {
+    pub sphere: u32,
     pub force: Vec3,
-    #[serde(skip)]
     pub torque_body: Vec3,
     /// Constant rolling torque on the body (limited per body with its others, [`crate::forces`]).
-    #[serde(skip)]
     pub rolling: Vec3,
-    #[serde(skip)]
-    pub point: Vec3,
     /// The sphere's share of the contact's strain energy (J).
-    #[serde(skip)]
     pub energy: f64,
 }
 
@@ -138,6 +149,23 @@ pub(crate) struct WallScratch {
     fresh: Vec<WallContact>,
     /// The loads this thread's spheres put on the walls this step, for [`wall_loads`].
     loads: PartLoads,
+    /// What its spheres' wall contacts give their bodies this step, in sphere order.
+    outputs: Vec<WallOutput>,
+}
+
+impl WallScratch {
+    /// This step's outputs of the spheres `spheres` (a run of the part's, after those asked for
+    /// before: `from` is where the last run's ended, and is moved past this one's).
+    #[inline]
+    pub(crate) fn outputs_of(&self, spheres: std::ops::Range<usize>, from: &mut usize) -> &[WallOutput] {
+        let start = *from;
+        let mut end = start;
+        while end < self.outputs.len() && (self.outputs[end].sphere as usize) < spheres.end {
+            end += 1;
+        }
+        *from = end;
+        &self.outputs[start..end]
+    }
 }
 
 /// Spheres whose loads on a wall are summed together before they join the wall's total: runs
@@ -208,13 +236,14 @@ pub(crate) fn part_walls(ctx: &Context, ws: &WallStep, s0: usize, contacts: &mut
     // One loop for both ways, so that the sphere's search stays inlined in it.
     let near = ws.visit.map(|near| &near[near.partition_point(|&s| (s as usize) < s0)..near.partition_point(|&s| (s as usize) < s0 + contacts.len())]);
     let visits = near.map_or(contacts.len(), <[u32]>::len);
-    let WallScratch { mesh, hits, fresh, loads } = scratch;
+    let WallScratch { mesh, hits, fresh, loads, outputs } = scratch;
     loads.start(s0..s0 + contacts.len(), ctx.views.len());
+    outputs.clear();
     let mut too_deep = false;
     for n in 0..visits {
         let k = near.map_or(n, |near| near[n] as usize - s0);
         fresh.clear();
-        too_deep |= find_wall_contacts(ctx, ws, s0 + k, &contacts[k], mesh, hits, fresh, loads);
+        too_deep |= find_wall_contacts(ctx, ws, s0 + k, &contacts[k], mesh, hits, fresh, loads, outputs);
         replace_contacts(&mut contacts[k], fresh);
     }
     too_deep
@@ -246,7 +275,7 @@ fn replace_contacts(last: &mut SphereWallContacts, fresh: &[WallContact]) {
 /// an overlap is too deep.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut PartLoads) -> bool {
+fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut PartLoads, outputs: &mut Vec<WallOutput>) -> bool {
     let near = ws.near[s];
     if near == 0 && !ws.test_all {
         return false;
@@ -261,11 +290,11 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallC
         while todo != 0 {
             let wi = todo.trailing_zeros() as usize;
             todo &= todo - 1;
-            too_deep |= wall_contacts_of(ctx, ws, wi, s, v, last, mesh, hits, fresh, loads);
+            too_deep |= wall_contacts_of(ctx, ws, wi, s, v, last, mesh, hits, fresh, loads, outputs);
         }
     } else {
         for wi in (0..ws.walls.len()).filter(|&wi| wi >= 64 || tested & (1 << wi) != 0) {
-            too_deep |= wall_contacts_of(ctx, ws, wi, s, v, last, mesh, hits, fresh, loads);
+            too_deep |= wall_contacts_of(ctx, ws, wi, s, v, last, mesh, hits, fresh, loads, outputs);
         }
     }
     too_deep
@@ -274,7 +303,7 @@ fn find_wall_contacts(ctx: &Context, ws: &WallStep, s: usize, last: &SphereWallC
 /// [`find_wall_contacts`] with wall `wi`, for sphere s (view `v`).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, s: usize, v: &SphereView, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut PartLoads) -> bool {
+fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, s: usize, v: &SphereView, last: &SphereWallContacts, mesh: &mut MeshScratch, hits: &mut Vec<WallHit>, fresh: &mut Vec<WallContact>, loads: &mut PartLoads, outputs: &mut Vec<WallOutput>) -> bool {
     let w = &ws.walls[wi];
     if !w.enabled {
         return false;
@@ -310,7 +339,8 @@ fn wall_contacts_of(ctx: &Context, ws: &WallStep, wi: usize, s: usize, v: &Spher
         history.overlap = hit.overlap;
         let lever = cross(rho, f.force);
         let (torque_body, rolling) = if f.constant_torque { (lever, scale(f.rolling, r)) } else { (add(lever, f.rolling), ZERO) };
-        fresh.push(WallContact { wall: wi as u32, feature: hit.feature, history, force: f.force, torque_body, rolling, point, energy });
+        fresh.push(WallContact { wall: wi as u32, feature: hit.feature, history });
+        outputs.push(WallOutput { sphere: s as u32, force: f.force, torque_body, rolling, energy });
         let on_wall = scale(f.force, -1.0);
         loads.add(s, wi as u32, on_wall, cross(sub(point, ws.now[wi].pivot), on_wall));
     }
@@ -445,26 +475,33 @@ mod tests {
             for _ in 0..2 {
                 assert!(!part_walls(&ctx, &ws, 0, &mut contacts, &mut scratch));
                 let loads: Vec<(u32, Vec3, Vec3)> = scratch.loads.records.iter().map(|l| (l.wall, l.force, l.torque)).collect();
-                steps.push((contacts.clone(), loads));
+                steps.push((contacts.clone(), scratch.outputs.clone(), loads));
             }
             steps
         };
-        let without_energy = |steps: &[(Vec<SphereWallContacts>, Vec<(u32, Vec3, Vec3)>)]| {
-            steps.iter().map(|(c, loads)| (c.iter().flatten().map(|c| (c.wall, c.feature, c.history, c.force, c.torque_body, c.rolling, c.point)).collect::<Vec<_>>(), loads.clone())).collect::<Vec<_>>()
+        type Step = (Vec<SphereWallContacts>, Vec<WallOutput>, Vec<(u32, Vec3, Vec3)>);
+        let without_energy = |steps: &[Step]| {
+            steps
+                .iter()
+                .map(|(c, out, loads)| {
+                    let contacts = c.iter().flatten().map(|c| (c.wall, c.feature, c.history)).collect::<Vec<_>>();
+                    (contacts, out.iter().map(|o| (o.sphere, o.force, o.torque_body, o.rolling)).collect::<Vec<_>>(), loads.clone())
+                })
+                .collect::<Vec<_>>()
         };
         let (plain_steps, breakable_steps) = (run(plain), run(breakable));
         assert_eq!(without_energy(&plain_steps), without_energy(&breakable_steps));
-        let contacts = &without_energy(&breakable_steps)[1].0;
-        assert!(contacts.len() > 2 * views.len(), "several contacts a sphere ({})", contacts.len());
-        assert!(contacts.iter().any(|c| c.2.tangential != ZERO) && contacts.iter().any(|c| c.5 != ZERO), "histories and rolling torques are covered");
+        let (contacts, outputs, _) = &without_energy(&breakable_steps)[1];
+        assert!(contacts.len() > 2 * views.len() && outputs.len() == contacts.len(), "several contacts a sphere ({}), an output each", contacts.len());
+        assert!(contacts.iter().any(|c| c.2.tangential != ZERO) && outputs.iter().any(|o| o.3 != ZERO), "histories and rolling torques are covered");
         // The sphere's share of the Hertz energy 8/15 E* √R δ^(5/2) (these materials keep no
-        // tangential share), to rounding; none without breakage.
-        for (v, (p, b)) in views.iter().zip(plain_steps[1].0.iter().zip(&breakable_steps[1].0)) {
-            for (p, b) in p.iter().zip(b.iter()) {
-                let delta = b.history.overlap;
-                let hertz = breakable.share * 8.0 / 15.0 * breakable.e_star * (v.radius * delta).sqrt() * delta * delta;
-                assert!(p.energy == 0.0 && (b.energy - hertz).abs() <= 1e-12 * hertz, "{} J against {hertz} J", b.energy);
-            }
+        // tangential share), to rounding; none without breakage. The outputs come in the order
+        // of the contacts.
+        let contacts = breakable_steps[1].0.iter().flatten();
+        for ((c, p), b) in contacts.zip(&plain_steps[1].1).zip(&breakable_steps[1].1) {
+            let (v, delta) = (&views[b.sphere as usize], c.history.overlap);
+            let hertz = breakable.share * 8.0 / 15.0 * breakable.e_star * (v.radius * delta).sqrt() * delta * delta;
+            assert!(p.energy == 0.0 && (b.energy - hertz).abs() <= 1e-12 * hertz, "{} J against {hertz} J", b.energy);
         }
     }
 
@@ -489,7 +526,7 @@ mod tests {
         let mut mask = vec![WallMask::MAX; views.len()];
         mask[0] = 0;
         let mut near = NearWalls::of(mask);
-        let stale = WallContact { wall: 0, feature: 7, history: ContactHistory::default(), force: ZERO, torque_body: ZERO, rolling: ZERO, point: ZERO, energy: 0.0 };
+        let stale = WallContact { wall: 0, feature: 7, history: ContactHistory::default() };
         let mut contacts = vec![SphereWallContacts::new(); views.len()];
         let mut scratch = WallScratch::default();
         for swept in [true, false] {
@@ -519,11 +556,12 @@ mod tests {
             for _ in 0..2 {
                 assert!(!part_walls(&ctx, &WallStep::new(walls, 0.0, &near), 0, &mut contacts, &mut scratch));
             }
-            contacts.iter().flatten().map(|c| (c.wall, c.feature, c.history, c.force, c.torque_body, c.point)).collect::<Vec<_>>()
+            let outputs = scratch.outputs.iter().map(|o| (o.sphere, o.force, o.torque_body));
+            contacts.iter().flatten().zip(outputs).map(|(c, o)| (c.wall, c.feature, c.history, o)).collect::<Vec<_>>()
         };
         let (first, last) = (run(&reached), run(&behind));
         assert!(first.len() > 2 * views.len() && first.iter().any(|c| c.0 == 0) && first.iter().any(|c| c.0 == 1), "both walls reached");
-        assert_eq!(first, last.iter().map(|c| (c.0 - 68, c.1, c.2, c.3, c.4, c.5)).collect::<Vec<_>>());
+        assert_eq!(first, last.iter().map(|c| (c.0 - 68, c.1, c.2, c.3)).collect::<Vec<_>>());
     }
 
     #[test]
