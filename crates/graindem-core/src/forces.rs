@@ -245,8 +245,8 @@ pub(crate) fn contact_forces(
             let (vel, ang_mom, omega) = (&mut vel[..nb], &mut ang_mom[..nb], &mut omega[..nb]);
             let (mut probe, mut outputs) = (ZERO, 0);
             for k in 0..nb {
-                let spheres = first[k] as usize..(first[k] + count[k]) as usize;
-                let (fs, ts) = sums.finish(k, scratch.outputs_of(spheres, &mut outputs), inertia[k], omega[k], ctx.dt);
+                let walls = scratch.outputs_before((first[k] + count[k]) as usize, &mut outputs);
+                let (fs, ts) = sums.finish(k, walls, inertia[k], omega[k], ctx.dt);
                 if let Some(h) = ctx.kick {
                     integrate::kick_body(&mut vel[k], &mut ang_mom[k], &mut omega[k], fs, ts, mass[k], inertia[k], orient[k], h);
                     probe = add(probe, add(finite_probe(pos[k]), add(finite_probe(vel[k]), finite_probe(omega[k]))));

@@ -154,17 +154,13 @@ pub(crate) struct WallScratch {
 }
 
 impl WallScratch {
-    /// This step's outputs of the spheres `spheres` (a run of the part's, after those asked for
-    /// before: `from` is where the last run's ended, and is moved past this one's).
+    /// This step's outputs from where the last call's ended (`from`, moved on) up to sphere
+    /// `end`: a body's, asked for body by body.
     #[inline]
-    pub(crate) fn outputs_of(&self, spheres: std::ops::Range<usize>, from: &mut usize) -> &[WallOutput] {
+    pub(crate) fn outputs_before(&self, end: usize, from: &mut usize) -> &[WallOutput] {
         let start = *from;
-        let mut end = start;
-        while end < self.outputs.len() && (self.outputs[end].sphere as usize) < spheres.end {
-            end += 1;
-        }
-        *from = end;
-        &self.outputs[start..end]
+        *from += self.outputs[start..].iter().take_while(|o| (o.sphere as usize) < end).count();
+        &self.outputs[start..*from]
     }
 }
 
@@ -181,6 +177,14 @@ struct WallLoad {
     wall: u32,
     force: Vec3,
     torque: Vec3,
+}
+
+/// Adds a load on wall `wall` to that wall's record among `sums`; false if it has none.
+#[inline]
+fn add_to_its_wall(sums: &mut [WallLoad], wall: u32, force: Vec3, torque: Vec3) -> bool {
+    let Some(r) = sums.iter_mut().find(|r| r.wall == wall) else { return false };
+    (r.force, r.torque) = (add(r.force, force), add(r.torque, torque));
+    true
 }
 
 /// A part's loads on the walls, in sphere order: for each chunk wholly within the part each
@@ -214,13 +218,10 @@ impl PartLoads {
         if chunk != self.chunk {
             let (first, end) = (chunk * LOAD_CHUNK, ((chunk + 1) * LOAD_CHUNK).min(self.total));
             (self.chunk, self.chunk_start, self.within) = (chunk, self.records.len(), first >= self.spheres.start && end <= self.spheres.end);
-        } else if self.within {
-            if let Some(r) = self.records[self.chunk_start..].iter_mut().find(|r| r.wall == wall) {
-                (r.force, r.torque) = (add(r.force, force), add(r.torque, torque));
-                return;
-            }
         }
-        self.records.push(WallLoad { chunk: chunk as u32, wall, force, torque });
+        if !(self.within && add_to_its_wall(&mut self.records[self.chunk_start..], wall, force, torque)) {
+            self.records.push(WallLoad { chunk: chunk as u32, wall, force, torque });
+        }
     }
 }
 
@@ -363,9 +364,8 @@ pub(crate) fn wall_loads<'a>(walls: &mut [Wall], scratch: impl IntoIterator<Item
         chunk_sums.clear();
         chunk_sums.push(first);
         while let Some(r) = records.next_if(|r| r.chunk == first.chunk) {
-            match chunk_sums.iter_mut().find(|c| c.wall == r.wall) {
-                Some(c) => (c.force, c.torque) = (add(c.force, r.force), add(c.torque, r.torque)),
-                None => chunk_sums.push(*r),
+            if !add_to_its_wall(&mut chunk_sums, r.wall, r.force, r.torque) {
+                chunk_sums.push(*r);
             }
         }
         for c in &chunk_sums {
