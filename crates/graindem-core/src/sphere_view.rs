@@ -1,6 +1,8 @@
 //! What a contact reads of a sphere and of its body, packed into one 128-byte record per sphere
 //! and refreshed once per step. The pair loop then loads two records per pair instead of some
-//! twenty values from separate arrays, each behind its own bounds check.
+//! twenty values from separate arrays, each behind its own bounds check. A record is aligned
+//! to its two cache lines: at the allocator's 16 bytes most records spanned three, and the
+//! pair loop's loads of them missed more (aligned, both beds' steps 1.02x faster, measured).
 use std::time::{Duration, Instant};
 
 use crate::integrate::{is_isotropic, kick_drift_body, kick_drift_clumps};
@@ -11,7 +13,7 @@ use crate::part_balance::PartBalance;
 use crate::state::{Bodies, ParticleState};
 
 #[derive(Clone, Copy, Default)]
-#[repr(C)]
+#[repr(C, align(64))]
 pub(crate) struct SphereView {
     /// Centre in the world frame.
     pub pos: Vec3,
@@ -27,6 +29,7 @@ pub(crate) struct SphereView {
     /// The body is this one sphere: every contact force points through its centre of mass.
     pub single: bool,
 }
+const _: () = assert!(std::mem::size_of::<SphereView>() == 128, "a view is two whole cache lines");
 
 /// A sphere's centre in the world frame from its body's pose and its offset in the body frame.
 #[inline]
