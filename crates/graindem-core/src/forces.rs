@@ -81,6 +81,10 @@ pub(crate) struct Context<'a> {
     pub nmat: usize,
     /// Every material pair's law fits the pair loop's lanes ([`MaterialPair::fits_lanes`]).
     pub all_fit_lanes: bool,
+    /// Every body is a single sphere.
+    pub all_single: bool,
+    /// Every body is of one material: every sphere pair has one law.
+    pub one_material: bool,
     /// Some material pair is breakable: contacts carry strain energy (else all of it is zero).
     pub any_breakable: bool,
     pub dt: f64,

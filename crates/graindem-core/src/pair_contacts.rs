@@ -73,17 +73,21 @@ impl Side<f64> {
 }
 
 impl Side<Lanes> {
+    /// One sphere a lane. With `SINGLE` every sphere is a body of its own: its centre of mass
+    /// is the sphere's centre (the same number, see [`crate::sphere_view::world_position`]),
+    /// and the lever terms that [`inv_mass_normal`] leaves out for it fold away.
     #[inline(always)]
-    fn gather(v: [&SphereView; WIDTH]) -> Self {
+    fn gather<const SINGLE: bool>(v: [&SphereView; WIDTH]) -> Self {
+        let pos = vec_lanes(|l| v[l].pos);
         Side {
-            pos: vec_lanes(|l| v[l].pos),
+            pos,
             radius: lanes(|l| v[l].radius),
-            centre: vec_lanes(|l| v[l].centre),
+            centre: if SINGLE { pos } else { vec_lanes(|l| v[l].centre) },
             inv_mass: lanes(|l| v[l].inv_mass),
             vel: vec_lanes(|l| v[l].vel),
             inv_inertia: lanes(|l| v[l].inv_inertia),
             omega: vec_lanes(|l| v[l].omega),
-            single: LaneMask(from_fn(|l| v[l].single)),
+            single: LaneMask(if SINGLE { [true; WIDTH] } else { from_fn(|l| v[l].single) }),
         }
     }
 }
@@ -225,9 +229,12 @@ struct LaneContacts {
 /// [`WIDTH`] touching pairs whose law fits the lanes (see [`MaterialPair::fits_lanes`]), side
 /// by side; `tangential` holds their stored tangential displacements.
 #[inline(always)]
-fn lane_contacts(ctx: &Context, a: [&SphereView; WIDTH], b: [&SphereView; WIDTH], tangential: [Vec3; WIDTH]) -> LaneContacts {
-    let t = touch(&Side::gather(a), &Side::gather(b), ctx.max_overlap);
-    let mp: [&MaterialPair; WIDTH] = from_fn(|l| ctx.pair(a[l].material, b[l].material));
+fn lane_contacts<const SINGLE: bool, const ONE_LAW: bool>(ctx: &Context, a: [&SphereView; WIDTH], b: [&SphereView; WIDTH], tangential: [Vec3; WIDTH]) -> LaneContacts {
+    let t = touch(&Side::gather::<SINGLE>(a), &Side::gather::<SINGLE>(b), ctx.max_overlap);
+    // One law for all: its numbers are read once, not once a lane. Looked up by the first
+    // lane's pair, not once before the loop: five lanes of it held through the loop took
+    // registers the pairs need (spilled, 9 % more instructions).
+    let mp: [&MaterialPair; WIDTH] = if ONE_LAW { [ctx.pair(a[0].material, b[0].material); WIDTH] } else { from_fn(|l| ctx.pair(a[l].material, b[l].material)) };
     let hm = HertzMindlin {
         e_star: lanes(|l| mp[l].e_star),
         g_star: lanes(|l| mp[l].g_star),
@@ -330,24 +337,36 @@ impl Touching {
 
     /// The queued pairs, on AVX2 where the CPU has it (the same operations, so the same bits).
     /// Its own function rather than [`crate::lanes::on_avx2`]: inlined into the filter, that
-    /// cost 8 instructions a sphere-step (10 000 spheres).
+    /// cost 8 instructions a sphere-step (10 000 spheres). Built apart for beds of single
+    /// spheres ([`Context::all_single`]), which need no centres of mass, and of one material
+    /// ([`Context::one_material`]), whose pairs have one law.
     fn compute_queued(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
+        macro_rules! built_for {
+            ($f:ident) => {
+                match (ctx.all_single, ctx.one_material) {
+                    (true, true) => self.$f::<true, true>(ctx, history, owner, partner),
+                    (true, false) => self.$f::<true, false>(ctx, history, owner, partner),
+                    (false, true) => self.$f::<false, true>(ctx, history, owner, partner),
+                    (false, false) => self.$f::<false, false>(ctx, history, owner, partner),
+                }
+            };
+        }
         #[cfg(target_arch = "x86_64")]
         if crate::lanes::use_avx2() {
             // SAFETY: the CPU has AVX2, checked just above.
-            return unsafe { self.compute_queued_avx2(ctx, history, owner, partner) };
+            return unsafe { built_for!(compute_queued_avx2) };
         }
-        self.compute_queued_lanes(ctx, history, owner, partner)
+        built_for!(compute_queued_lanes)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn compute_queued_avx2(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
-        self.compute_queued_lanes(ctx, history, owner, partner)
+    fn compute_queued_avx2<const SINGLE: bool, const ONE_LAW: bool>(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
+        self.compute_queued_lanes::<SINGLE, ONE_LAW>(ctx, history, owner, partner)
     }
 
     #[inline(always)]
-    fn compute_queued_lanes(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
+    fn compute_queued_lanes<const SINGLE: bool, const ONE_LAW: bool>(&mut self, ctx: &Context, history: &mut [PairHistory], owner: &[u32], partner: &[u32]) -> bool {
         // Said once, so that an entry is checked against one length, not three.
         assert!(owner.len() == history.len() && partner.len() == history.len(), "an owner, a partner and a history for every entry");
         let mut too_deep = false;
@@ -358,7 +377,7 @@ impl Touching {
             let e: [usize; WIDTH] = from_fn(|l| self.entry[t[l]] as usize);
             let a = from_fn(|l| &ctx.views[owner[e[l]] as usize]);
             let b = from_fn(|l| &ctx.views[partner[e[l]] as usize]);
-            let c = lane_contacts(ctx, a, b, from_fn(|l| history[e[l]].tangential));
+            let c = lane_contacts::<SINGLE, ONE_LAW>(ctx, a, b, from_fn(|l| history[e[l]].tangential));
             for l in 0..chunk.len() {
                 let h = &mut history[e[l]];
                 h.tangential = lane_of(c.tangential, l);
@@ -389,9 +408,10 @@ mod tests {
         }
     }
 
-    /// Pairs of touching spheres of every kind the lanes meet: single spheres and clump members,
-    /// sticking and sliding, with and without stored tangential displacement, spinning or not.
-    fn touching_pairs(count: usize) -> (Vec<SphereView>, Vec<PairHistory>) {
+    /// Pairs of touching spheres of every kind the lanes meet: single spheres and clump members
+    /// (with `clumps`), sticking and sliding, with and without stored tangential displacement,
+    /// spinning or not.
+    fn touching_pairs(count: usize, clumps: bool) -> (Vec<SphereView>, Vec<PairHistory>) {
         let mut g = Numbers(0);
         let mut views = Vec::new();
         let mut history = Vec::new();
@@ -400,7 +420,7 @@ mod tests {
             let normal = normalized(g.vec(1.0));
             let gap = (ri + rj) * (1.0 - 0.02 * g.next()); // overlaps up to 2 % of the radii
             let pos = g.vec(0.1);
-            for (p, r, clump) in [(pos, ri, k % 3 == 0), (sub(pos, scale(normal, gap)), rj, k % 5 == 0)] {
+            for (p, r, clump) in [(pos, ri, clumps && k % 3 == 0), (sub(pos, scale(normal, gap)), rj, clumps && k % 5 == 0)] {
                 views.push(SphereView {
                     pos: p,
                     radius: r,
@@ -426,43 +446,49 @@ mod tests {
         let table = vec![Some(MaterialPair::new(&wheat, &wheat, &it))];
         assert!(table[0].unwrap().fits_lanes());
         let count = 4 * WIDTH + 3; // a short last vector too
-        let (views, history) = touching_pairs(count);
         let owner: Vec<u32> = (0..count as u32).map(|k| 2 * k).collect();
         let partner: Vec<u32> = (0..count as u32).map(|k| 2 * k + 1).collect();
-        let ctx = |all_fit_lanes| Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes, any_breakable: false, kick: None };
+        // Every build of the lanes: clumps or single spheres only, a law a lane or one for all.
+        for (clumps, all_single, one_material) in [(true, false, false), (true, false, true), (false, true, false), (false, true, true)] {
+            let (views, history) = touching_pairs(count, clumps);
+            let ctx = |all_fit_lanes| Context { views: &views, table: &table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes, all_single, one_material, any_breakable: false, kick: None };
 
-        // One at a time: the path of pairs whose law does not fit the lanes.
-        let mut one = history.clone();
-        let mut expected = Vec::new();
-        for k in 0..count {
-            let (a, b) = (&views[owner[k] as usize], &views[partner[k] as usize]);
-            let mut out = PairOut::default();
-            let mut deep = false;
-            let mut h = ContactHistory::of_pair(one[k], ZERO);
-            let state = pair_contact(&ctx(true), &mut h, &mut out, a, b, &mut deep);
-            one[k] = h.pair_part();
+            // One at a time: the path of pairs whose law does not fit the lanes.
+            let mut one = history.clone();
+            let mut expected = Vec::new();
+            for k in 0..count {
+                let (a, b) = (&views[owner[k] as usize], &views[partner[k] as usize]);
+                let mut out = PairOut::default();
+                let mut deep = false;
+                let mut h = ContactHistory::of_pair(one[k], ZERO);
+                let state = pair_contact(&ctx(true), &mut h, &mut out, a, b, &mut deep);
+                one[k] = h.pair_part();
+                assert!(!deep);
+                expected.push((k, state, out));
+            }
+            let sliding = (0..count).filter(|&k| norm(one[k].tangential) < norm(history[k].tangential)).count();
+            assert!(sliding > 0 && sliding < count, "both sticking and sliding pairs are covered ({sliding} slide)");
+
+            let pairs = |t: &Touching| t.pairs().map(|(e, s, o)| (e, s, *o)).collect::<Vec<_>>();
+            let mut lanes = history.clone();
+            let mut t = Touching::default();
+            assert!(!t.compute(&ctx(true), Histories { pair: &mut lanes, rolling: &mut [] }, &owner, &partner, u32::MAX));
+            assert_eq!(pairs(&t), expected, "clumps {clumps}, one material {one_material}");
+            assert_eq!(lanes, one);
+            // Sorted pair by pair (as when some law in the table does not fit): the same.
+            let mut sorted = history.clone();
+            assert!(!t.compute(&ctx(false), Histories { pair: &mut sorted, rolling: &mut [] }, &owner, &partner, u32::MAX));
+            assert_eq!(pairs(&t), expected);
+            assert_eq!(sorted, one);
+            // The portable build of the lanes (no AVX2), on the same queue: the same.
+            let mut portable = history.clone();
+            crate::lanes::PORTABLE.store(true, std::sync::atomic::Ordering::SeqCst);
+            let deep = t.compute_queued(&ctx(true), &mut portable, &owner, &partner);
+            crate::lanes::PORTABLE.store(false, std::sync::atomic::Ordering::SeqCst);
             assert!(!deep);
-            expected.push((k, state, out));
+            assert_eq!(pairs(&t), expected);
+            assert_eq!(portable, one);
         }
-        let sliding = (0..count).filter(|&k| norm(one[k].tangential) < norm(history[k].tangential)).count();
-        assert!(sliding > 0 && sliding < count, "both sticking and sliding pairs are covered ({sliding} slide)");
-
-        let pairs = |t: &Touching| t.pairs().map(|(e, s, o)| (e, s, *o)).collect::<Vec<_>>();
-        let mut lanes = history.clone();
-        let mut t = Touching::default();
-        assert!(!t.compute(&ctx(true), Histories { pair: &mut lanes, rolling: &mut [] }, &owner, &partner, u32::MAX));
-        assert_eq!(pairs(&t), expected);
-        assert_eq!(lanes, one);
-        // Sorted pair by pair (as when some law in the table does not fit): the same.
-        let mut sorted = history.clone();
-        assert!(!t.compute(&ctx(false), Histories { pair: &mut sorted, rolling: &mut [] }, &owner, &partner, u32::MAX));
-        assert_eq!(pairs(&t), expected);
-        assert_eq!(sorted, one);
-        // The portable build of the lanes (no AVX2), on the same queue: the same.
-        let mut portable = history.clone();
-        assert!(!t.compute_queued_lanes(&ctx(true), &mut portable, &owner, &partner));
-        assert_eq!(pairs(&t), expected);
-        assert_eq!(portable, one);
     }
 
     #[test]
@@ -472,14 +498,14 @@ mod tests {
         let table = vec![Some(MaterialPair::new(&wheat, &wheat, &spring))];
         // Three pairs of spheres 1 mm apart: one with a tangential displacement, one with only
         // an elastic rolling torque (it has rolled without sliding), one with no history.
-        let (mut views, _) = touching_pairs(3);
+        let (mut views, _) = touching_pairs(3, true);
         for k in 0..3 {
             views[2 * k + 1].pos = add(views[2 * k].pos, [views[2 * k].radius + views[2 * k + 1].radius + 1e-3, 0.0, 0.0]);
         }
         let mut pair = vec![PairHistory { tangential: [1e-6, 0.0, -2e-7] }, PairHistory::default(), PairHistory::default()];
         let mut rolling = vec![[0.0, 1e-7, 0.0], [3e-8, 0.0, 1e-8], ZERO];
         fn context<'a>(views: &'a [SphereView], table: &'a [Option<MaterialPair>]) -> Context<'a> {
-            Context { views, table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: false, kick: None }
+            Context { views, table, nmat: 1, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, all_single: false, one_material: false, any_breakable: false, kick: None }
         }
         let mut t = Touching::default();
         assert!(!t.compute(&context(&views, &table), Histories { pair: &mut pair, rolling: &mut rolling }, &[0, 2, 4], &[1, 3, 5], u32::MAX));

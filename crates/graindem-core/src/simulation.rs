@@ -658,6 +658,9 @@ impl Simulation {
             table: &self.pair_table,
             nmat: self.materials.len(),
             all_fit_lanes: self.pair_table.iter().flatten().all(|m| m.fits_lanes()),
+            // Folded rather than short-circuited: one vector compare per several bodies.
+            all_single: self.particles.bodies.count.iter().fold(true, |all, &c| all & (c == 1)),
+            one_material: one_material(&self.particles.bodies.material),
             any_breakable: self.pair_table.iter().flatten().any(|m| m.breakable),
             dt: self.dt,
             pieces: self.pieces,
@@ -907,6 +910,13 @@ impl Simulation {
             wall_contacts::NearWalls::of(vec![u64::MAX; radius.len()])
         };
     }
+}
+
+/// Whether every body is of the same material (`body_material`, one a body).
+fn one_material(body_material: &[u32]) -> bool {
+    let first = body_material.first().copied().unwrap_or(0);
+    // Folded rather than short-circuited, as the count of single spheres is.
+    body_material.iter().fold(true, |all, &k| all & (k == first))
 }
 
 #[cfg(test)]
@@ -1213,6 +1223,12 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn one_material_is_every_body_of_the_same() {
+        assert!(one_material(&[1, 1, 1]) && one_material(&[0]) && one_material(&[]));
+        assert!(!one_material(&[0, 0, 1, 0]) && !one_material(&[2, 0]));
     }
 
     #[test]

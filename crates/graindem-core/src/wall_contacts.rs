@@ -467,7 +467,7 @@ mod tests {
         let near = NearWalls::of(vec![WallMask::MAX; views.len()]);
         let run = |mp: MaterialPair| {
             let table = vec![None, Some(mp), Some(mp), None];
-            let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, any_breakable: mp.breakable, kick: None };
+            let ctx = Context { views: &views, table: &table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: false, all_single: false, one_material: false, any_breakable: mp.breakable, kick: None };
             let ws = WallStep::new(&walls, 0.0, &near);
             let (mut contacts, mut scratch) = (vec![SphereWallContacts::new(); views.len()], WallScratch::default());
             // Two steps: the second reads the histories of the first.
@@ -513,7 +513,7 @@ mod tests {
     }
 
     fn wheat_context<'a>(views: &'a [SphereView], table: &'a [Option<MaterialPair>]) -> Context<'a> {
-        Context { views, table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, any_breakable: false, kick: None }
+        Context { views, table, nmat: 2, dt: 1e-6, pieces: LoopPieces::default(), max_overlap: 0.5, all_fit_lanes: true, all_single: false, one_material: false, any_breakable: false, kick: None }
     }
 
     #[test]
