@@ -1226,6 +1226,34 @@ mod tests {
     }
 
     #[test]
+    fn pairs_of_two_materials_side_by_side_in_the_lanes_each_get_their_own_law() {
+        // Two touching pairs at rest, one of wheat and one of a material ten times stiffer, so
+        // that both fall in one vector of the lanes: each pair's force is the Hertz force of
+        // its own materials, 4/3 E* √R* δ^1.5 (no damping at rest). The overlap, from
+        // positions of ~1e-2 m, is known to ~1e-18 m of its 1e-6: 1e-9 leaves room for that.
+        let mut sim = Simulation::new(ZERO, 1).unwrap();
+        let soft = Material::new("wheat", 1300.0, 6.484e7, 0.42).unwrap();
+        let hard = Material::new("pea", 1300.0, 6.484e8, 0.3).unwrap();
+        let (ms, mh) = (sim.add_material(soft.clone()).unwrap(), sim.add_material(hard.clone()).unwrap());
+        let it = Interaction::new(0.405, 0.322, 0.039, RollingModel::Cdt, 0.0).unwrap();
+        for (a, b) in [(ms, ms), (mh, mh), (ms, mh)] {
+            sim.set_interaction(a, b, it.clone()).unwrap();
+        }
+        let (r, delta) = (2e-3, 1e-6);
+        for (x, m) in [(0.01, ms), (0.03, mh)] {
+            sim.add_sphere([x, 0.01, 0.01], r, m, ZERO, ZERO).unwrap();
+            sim.add_sphere([x + 2.0 * r - delta, 0.01, 0.01], r, m, ZERO, ZERO).unwrap();
+        }
+        sim.run(0, |_, _| true).unwrap();
+        for (k, m) in [(0, &soft), (2, &hard)] {
+            let (e_star, _) = crate::contact::effective_moduli(m, m);
+            let hertz = 4.0 / 3.0 * e_star * (0.5 * r).sqrt() * delta.powf(1.5);
+            let f = sim.particles.bodies.force[k];
+            assert!((f[0] + hertz).abs() < 1e-9 * hertz && f[1] == 0.0 && f[2] == 0.0, "{}: {f:?} against -{hertz:e} N", m.name);
+        }
+    }
+
+    #[test]
     fn one_material_is_every_body_of_the_same() {
         assert!(one_material(&[1, 1, 1]) && one_material(&[0]) && one_material(&[]));
         assert!(!one_material(&[0, 0, 1, 0]) && !one_material(&[2, 0]));
