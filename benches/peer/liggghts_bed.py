@@ -11,10 +11,10 @@ each) and take their windows in turns: each round times LIGGGHTS, graindem on on
 graindem on two, one after the other, alone on the machine. Each code's best window is its
 speed, the slowest is shown beside it, and the ratios are also given round by round (their
 median). Just before each two-thread window the core-to-core round trip is measured (the example
-core_round_trip, built with cargo): on a virtual machine the host moves the two cores about, the
-latency of a hand-off between them with them (75 to 640 ns within minutes on this project's
-machine), and a two-thread step, which hands its loops over and back, follows it; the two-thread
-ratio is printed round by round beside it. LIGGGHTS on two MPI ranks runs on its own afterwards (a waiting rank would spin). The
+core_round_trip, built with cargo): on a virtual machine the host moves the two cores about, and
+the latency of a hand-off between them moves with them (75 to 640 ns within minutes on this
+project's machine); a two-thread step, which hands its loops over and back, follows it, so the
+two-thread ratio is printed round by round beside it. LIGGGHTS on two MPI ranks runs on its own afterwards (a waiting rank would spin). The
 beds are compared, so that the throughputs are for the same physics: at the same age, each
 code's spheres (LIGGGHTS' dump, graindem's positions) go through one function that gives the
 spheres in contact per sphere, their mean overlap and the floor's load over the weight (the

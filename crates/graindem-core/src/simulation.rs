@@ -1240,14 +1240,17 @@ mod tests {
             sim.set_interaction(a, b, it.clone()).unwrap();
         }
         let (r, delta) = (2e-3, 1e-6);
-        for (x, m) in [(0.01, ms), (0.03, mh)] {
-            sim.add_sphere([x, 0.01, 0.01], r, m, ZERO, ZERO).unwrap();
+        // Each pair's first sphere, by id: the list's build may reorder the bodies.
+        let firsts = [(0.01, ms), (0.03, mh)].map(|(x, m)| {
+            let id = sim.add_sphere([x, 0.01, 0.01], r, m, ZERO, ZERO).unwrap();
             sim.add_sphere([x + 2.0 * r - delta, 0.01, 0.01], r, m, ZERO, ZERO).unwrap();
-        }
+            id
+        });
         sim.run(0, |_, _| true).unwrap();
-        for (k, m) in [(0, &soft), (2, &hard)] {
+        for (id, m) in firsts.into_iter().zip([&soft, &hard]) {
             let (e_star, _) = crate::contact::effective_moduli(m, m);
             let hertz = 4.0 / 3.0 * e_star * (0.5 * r).sqrt() * delta.powf(1.5);
+            let k = sim.particles.bodies.id.iter().position(|&i| i == id).unwrap();
             let f = sim.particles.bodies.force[k];
             assert!((f[0] + hertz).abs() < 1e-9 * hertz && f[1] == 0.0 && f[2] == 0.0, "{}: {f:?} against -{hertz:e} N", m.name);
         }
