@@ -85,25 +85,31 @@ impl PartSpheres<'_> {
     #[inline(always)]
     fn move_with(&mut self, i: usize, xk: Vec3, qk: Quat, vk: Vec3, wk: Vec3) {
         for sk in self.first[i] as usize..(self.first[i] + self.count[i]) as usize {
-            let (p, view) = (&mut self.pos[sk - self.s0], &mut self.views[sk - self.s0]);
-            *p = world_position(xk, qk, self.offset[sk]);
-            if self.all {
-                *view = SphereView {
-                    pos: *p,
-                    radius: self.radius[sk],
-                    centre: xk,
-                    inv_mass: 1.0 / self.mass[i],
-                    vel: vk,
-                    inv_inertia: 1.0 / crate::forces::min3(self.inertia[i]),
-                    omega: wk,
-                    material: self.material[i],
-                    single: self.count[i] == 1,
-                };
-            } else {
-                (view.pos, view.centre, view.vel, view.omega) = (*p, xk, vk, wk);
-            }
-            self.stale |= !self.count_changed && norm2(sub(*p, self.ref_pos[sk])) > self.lim2;
+            self.move_sphere(sk, i, xk, qk, vk, wk);
         }
+    }
+
+    /// Sphere sk of body i, moved with it ([`PartSpheres::move_with`]).
+    #[inline(always)]
+    fn move_sphere(&mut self, sk: usize, i: usize, xk: Vec3, qk: Quat, vk: Vec3, wk: Vec3) {
+        let (p, view) = (&mut self.pos[sk - self.s0], &mut self.views[sk - self.s0]);
+        *p = world_position(xk, qk, self.offset[sk]);
+        if self.all {
+            *view = SphereView {
+                pos: *p,
+                radius: self.radius[sk],
+                centre: xk,
+                inv_mass: 1.0 / self.mass[i],
+                vel: vk,
+                inv_inertia: 1.0 / crate::forces::min3(self.inertia[i]),
+                omega: wk,
+                material: self.material[i],
+                single: self.count[i] == 1,
+            };
+        } else {
+            (view.pos, view.centre, view.vel, view.omega) = (*p, xk, vk, wk);
+        }
+        self.stale |= !self.count_changed && norm2(sub(*p, self.ref_pos[sk])) > self.lim2;
     }
 }
 
@@ -170,6 +176,20 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         let nb = x.len();
         assert!(v.len() == nb && q.len() == nb && l.len() == nb && w.len() == nb && force.len() == nb && torque.len() == nb, "one of each a body");
         let (inertia, count, mass) = (&inertia[b0..b0 + nb], &count[b0..b0 + nb], &mass[b0..b0 + nb]);
+        if count.iter().fold(true, |all, &c| all & (c == 1)) {
+            // Single spheres only: the loop below without its clump paths, which kept more
+            // values live than registers hold.
+            for k in 0..nb {
+                let (mut xk, mut vk, mut qk, mut lk, mut wk) = (x[k], v[k], q[k], l[k], w[k]);
+                if let Some(d) = drift {
+                    kick_drift_body(&mut xk, &mut vk, &mut qk, &mut lk, &mut wk, inertia[k], 1, force[k], torque[k], mass[k], d.half_kick, d.dt);
+                    (x[k], v[k], q[k], l[k], w[k]) = (xk, vk, qk, lk, wk);
+                }
+                (force[k], torque[k]) = (scale(gravity, mass[k]), ZERO);
+                spheres.move_sphere(first[b0 + k] as usize, b0 + k, xk, qk, vk, wk);
+            }
+            return (spheres.stale, started.map_or(Duration::ZERO, |t| t.elapsed()));
+        }
         let mut k = 0;
         while k < nb {
             let i = b0 + k;
