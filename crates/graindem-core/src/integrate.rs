@@ -33,7 +33,7 @@ fn kick_momenta<T: Real>(v: &mut [T; 3], l: &mut [T; 3], f: [T; 3], t: [T; 3], m
 pub(crate) fn kick_drift_body(x: &mut Vec3, v: &mut Vec3, q: &mut Quat, l: &mut Vec3, w: &mut Vec3, i: Vec3, n: u32, f: Vec3, t: Vec3, m: f64, h: f64, dt: f64) {
     if is_isotropic(i, n) {
         kick_body(v, l, w, f, t, m, i, *q, h);
-        *q = quat_normalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
+        *q = quat_renormalize(quat_mul(quat_from_rotvec(scale(*w, dt)), *q));
         axpy(x, dt, *v);
     } else {
         kick_drift_clump(x, v, q, l, w, i, f, t, m, h, dt, half_angle_sin_cos);

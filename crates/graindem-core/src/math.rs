@@ -83,6 +83,21 @@ pub fn quat_normalize<T: Real>(q: [T; 4]) -> [T; 4] {
     let inv = T::splat(1.0) / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     [q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv]
 }
+/// A unit quaternion that a step's rotation has moved off unit length by a few roundings, back
+/// to it: one Newton step of 1/√|q|², q (3 − |q|²)/2, whose error for |q|² = 1 + ε is 3ε²/8, far
+/// below a rounding here. No square root or division, whose chain of latency each sphere's
+/// turn waited on (without it a bed of 10 000 spheres steps 1.027x faster, measured). A
+/// quaternion further off (set by hand) is normalised.
+#[inline(always)]
+pub fn quat_renormalize(q: Quat) -> Quat {
+    let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if (n2 - 1.0).abs() < 1e-8 {
+        let f = 0.5 * (3.0 - n2);
+        [q[0] * f, q[1] * f, q[2] * f, q[3] * f]
+    } else {
+        quat_normalize(q)
+    }
+}
 /// (sin, cos) of half of `angle` (rad). Rotations within a step are tiny: below
 /// [`SERIES_ANGLE`] the series ([`half_angle_series`]) spares libm's sincos (a clump's free
 /// rotation takes five a step).
@@ -224,6 +239,34 @@ pub fn symmetric_eigen(a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn renormalised_steps_stay_on_the_analytic_rotation() {
+        // 200 000 steps of 1e-6 s at 300 rad/s about a fixed axis (60 rad, ten turns), as a
+        // spinning sphere is turned each step. Each step's product is rounded by about an ulp,
+        // and unbiased roundings add as a random walk: after N steps the components are some
+        // √N ulp off (1e-13; measured 1.6e-13 from the analytic rotation, 5.5e-14 from the
+        // exactly normalised steps), allowed 20 √N ulp. The Newton step's own error, 3ε²/8 a
+        // step, is ~1e-32. Left unnormalised, |q|² drifted 2.6e-11 from 1 here (checked).
+        let axis = normalized([0.3, -0.5, 0.8]);
+        let (n, dt, rate) = (200_000, 1e-6, 300.0);
+        let dq = quat_from_rotvec(scale(axis, rate * dt));
+        let (mut q, mut exact_norm, mut worst) = (QUAT_IDENTITY, QUAT_IDENTITY, 0.0f64);
+        for _ in 0..n {
+            q = quat_renormalize(quat_mul(dq, q));
+            exact_norm = quat_normalize(quat_mul(dq, exact_norm));
+            worst = worst.max((q.iter().map(|c| c * c).sum::<f64>() - 1.0).abs());
+        }
+        assert!(worst < 4.0 * f64::EPSILON, "|q|² - 1 reached {worst:e}");
+        let analytic = quat_axis_angle(axis, rate * dt * n as f64);
+        let off = |a: Quat, b: Quat| (0..4).map(|c| (a[c] - b[c]).abs()).fold(0.0, f64::max);
+        let allowed = 20.0 * (n as f64).sqrt() * f64::EPSILON;
+        assert!(off(q, analytic) < allowed, "{:e} from the analytic rotation", off(q, analytic));
+        assert!(off(q, exact_norm) < allowed, "{:e} from the exactly normalised steps", off(q, exact_norm));
+        // A quaternion far from unit length (set by hand) is normalised exactly.
+        assert_eq!(quat_renormalize([2.0, 0.0, 0.0, 0.0]), [1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(quat_renormalize([0.3, -0.5, 0.7, 0.2]), quat_normalize([0.3, -0.5, 0.7, 0.2]));
+    }
 
     #[test]
     fn rotation_round_trip_through_matrix() {

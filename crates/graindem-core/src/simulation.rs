@@ -1177,7 +1177,7 @@ mod tests {
             for i in (0..b.len()).filter(|&i| b.count[i] == 1) {
                 // No torque in flight: L and so ω = L / I are those of the start.
                 let w = scale(sim.particles.bodies.ang_mom[i], 1.0 / b.inertia[i][0]);
-                let q = (0..steps).fold(QUAT_IDENTITY, |q, _| quat_normalize(quat_mul(quat_from_rotvec(scale(w, run.dt)), q)));
+                let q = (0..steps).fold(QUAT_IDENTITY, |q, _| quat_renormalize(quat_mul(quat_from_rotvec(scale(w, run.dt)), q)));
                 assert_eq!(b.orient[i], q, "sphere body {i}, {threads} threads");
             }
         }
