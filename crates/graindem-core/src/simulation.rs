@@ -899,6 +899,7 @@ impl Simulation {
 
     /// Rebuild derived caches after loading from a checkpoint.
     pub(crate) fn after_load(&mut self) {
+        self.particles.centre_lone_spheres();
         self.pair_table.clear();
         self.prepare_pair_table();
         self.contact_scratch = ContactScratch::default();
@@ -941,6 +942,30 @@ mod tests {
         let grain = [[-1.5e-3, 0.0, 0.0, 1.1e-3], [0.0, 0.0, 0.0, 1.4e-3], [1.5e-3, 0.0, 0.0, 1.1e-3]];
         let props = union_mass_properties(&grain, 100).unwrap();
         (sim, grain, props)
+    }
+
+    #[test]
+    fn a_lone_sphere_sits_at_its_bodys_centre_however_it_was_made() {
+        // A one-sphere clump off the origin of its own frame: its centre of mass, worked out as
+        // the first moment over the volume, is a rounding away from the sphere's centre.
+        let (mut sim, _, _) = wheat_and_steel();
+        let lone = [[0.123456, -0.3, 0.7, 1.3e-3]];
+        let props = union_mass_properties(&lone, 100).unwrap();
+        assert_ne!(sub([0.123456, -0.3, 0.7], props.center_of_mass), ZERO, "the case this guards against");
+        sim.add_clump(&lone, &props, [0.01, 0.0, 0.1], quat_normalize([1.0, 0.2, 0.3, 0.1]), 0, [0.1, 0.0, 0.0], [3.0, -2.0, 5.0]).unwrap();
+        sim.add_sphere([0.02, 0.0, 0.1], 1e-3, 0, ZERO, [0.0, 40.0, 0.0]).unwrap();
+        assert_eq!(sim.particles.spheres.offset, vec![ZERO; 2]);
+        sim.run(20, |_, _| true).unwrap();
+        assert_eq!(sim.particles.spheres.pos, sim.particles.bodies.pos, "each sphere at its body's centre");
+        // A state kept before offsets were zeroed: zeroed as it is loaded.
+        sim.particles.spheres.offset[0] = [1e-19, 0.0, -2e-19];
+        let dir = std::env::temp_dir().join(format!("graindem-lone-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("lone.ckpt");
+        crate::io::checkpoint::save(&sim, &path).unwrap();
+        let loaded = crate::io::checkpoint::load(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(loaded.particles.spheres.offset, vec![ZERO; 2]);
     }
 
     /// Three-sphere grains and single spheres (body k a grain where `is_grain(k)`) falling into a

@@ -37,7 +37,8 @@ pub struct Bodies {
 #[derive(Clone, Default, Serialize, Deserialize)]
 pub struct Spheres {
     pub body: Vec<u32>,
-    /// Centre in the body's principal frame, relative to its centre of mass.
+    /// Centre in the body's principal frame, relative to its centre of mass: zero for a body of
+    /// one sphere (the refresh moves such a sphere to its body's centre without reading it).
     pub offset: Vec<Vec3>,
     pub radius: Vec<f64>,
     /// Centre in the world frame (updated after every drift).
@@ -114,13 +115,26 @@ impl ParticleState {
         b.damage.push(0.0);
         b.event_peak.push(0.0);
         let bi = (b.id.len() - 1) as u32;
+        let single = s.spheres.len() == 1;
         for (off, r) in s.spheres {
+            // A lone sphere's centre is its body's centre of mass (worked out as a clump's, it
+            // can come out a rounding away): its offset is zero, which the refresh relies on.
+            let off = if single { ZERO } else { off };
             self.spheres.body.push(bi);
             self.spheres.offset.push(off);
             self.spheres.radius.push(r);
             self.spheres.pos.push(add(s.pos, rotate(s.orient, off)));
         }
         id
+    }
+
+    /// Zero offsets for the bodies of one sphere (see [`Spheres::offset`]), for a state written
+    /// before that was kept.
+    pub(crate) fn centre_lone_spheres(&mut self) {
+        let Bodies { first, count, .. } = &self.bodies;
+        for (&f, _) in first.iter().zip(count).filter(|(_, &c)| c == 1) {
+            self.spheres.offset[f as usize] = ZERO;
+        }
     }
 
     /// Keep the bodies listed in `order` (indices into the current arrays), in that order.
