@@ -147,9 +147,9 @@ pub(crate) fn contact_forces(
     let entry_cuts: PerPart<usize> = cuts.iter().map(|&s| start[s] as usize).collect();
     let body_cuts: PerPart<usize> = cuts.iter().map(|&s| if s < body.len() { body[s] as usize } else { bodies.len() }).collect();
     absorbed.resize(bodies.len(), 0.0);
-    let Bodies { force, torque, mass, pos, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
+    let Bodies { force, torque, mass, first, count, inertia, omega, vel, ang_mom, orient, .. } = bodies;
     // What the parts read, as slices the closures hold themselves (see [`crate::sphere_view::refresh`]).
-    let (owner, partner, mass, pos, first, count, inertia, orient) = (&owner[..], &partner[..], &mass[..], &pos[..], &first[..], &count[..], &inertia[..], &orient[..]);
+    let (owner, partner, mass, first, count, inertia, orient) = (&owner[..], &partner[..], &mass[..], &first[..], &count[..], &inertia[..], &orient[..]);
     // Each part starts its bodies' sums ([`PartSums::start`]) itself: no serial pass over them.
     sc.rolling.resize(mass.len(), ZERO);
     sc.touching.resize_with(parts, Default::default);
@@ -245,7 +245,7 @@ pub(crate) fn contact_forces(
             }
             // The part's bodies now have all their pairs: finish them.
             let nb = sums.force.len();
-            let (first, count, inertia, mass, orient, pos) = (&first[b0..b0 + nb], &count[b0..b0 + nb], &inertia[b0..b0 + nb], &mass[b0..b0 + nb], &orient[b0..b0 + nb], &pos[b0..b0 + nb]);
+            let (first, count, inertia, mass, orient) = (&first[b0..b0 + nb], &count[b0..b0 + nb], &inertia[b0..b0 + nb], &mass[b0..b0 + nb], &orient[b0..b0 + nb]);
             let (vel, ang_mom, omega) = (&mut vel[..nb], &mut ang_mom[..nb], &mut omega[..nb]);
             let (mut probe, mut outputs) = (ZERO, 0);
             for k in 0..nb {
@@ -253,7 +253,8 @@ pub(crate) fn contact_forces(
                 let (fs, ts) = sums.finish(k, walls, inertia[k], omega[k], ctx.dt);
                 if let Some(h) = ctx.kick {
                     integrate::kick_body(&mut vel[k], &mut ang_mom[k], &mut omega[k], fs, ts, mass[k], inertia[k], orient[k], h);
-                    probe = add(probe, add(finite_probe(pos[k]), add(finite_probe(vel[k]), finite_probe(omega[k]))));
+                    // Positions were tested as the spheres moved ([`crate::sphere_view::refresh`]).
+                    probe = add(probe, add(finite_probe(vel[k]), finite_probe(omega[k])));
                 }
             }
             (too_deep, probe != ZERO, started.map_or(Duration::ZERO, |t| t.elapsed()))

@@ -109,7 +109,10 @@ impl PartSpheres<'_> {
         } else {
             (view.pos, view.centre, view.vel, view.omega) = (*p, xk, vk, wk);
         }
-        self.stale |= !self.count_changed && norm2(sub(*p, self.ref_pos[sk])) > self.lim2;
+        // Not within skin/2, so a position no longer finite is stale too (NaN compares false):
+        // the step then stops as non-finite before its contacts, and their pass need not test
+        // the positions again.
+        self.stale |= !self.count_changed && !(norm2(sub(*p, self.ref_pos[sk])) <= self.lim2);
     }
 }
 
