@@ -111,8 +111,11 @@ impl PartSpheres<'_> {
         }
         // Not within skin/2, so a position no longer finite is stale too (NaN compares false):
         // the step then stops as non-finite before its contacts, and their pass need not test
-        // the positions again.
-        self.stale |= !self.count_changed && !(norm2(sub(*p, self.ref_pos[sk])) <= self.lim2);
+        // the positions again. One compare: written `> lim2 || is_nan()`, it took 7
+        // instructions a sphere-step more.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        let stale = !self.count_changed && !(norm2(sub(*p, self.ref_pos[sk])) <= self.lim2);
+        self.stale |= stale;
     }
 }
 
