@@ -658,8 +658,7 @@ impl Simulation {
             table: &self.pair_table,
             nmat: self.materials.len(),
             all_fit_lanes: self.pair_table.iter().flatten().all(|m| m.fits_lanes()),
-            // Folded rather than short-circuited: one vector compare per several bodies.
-            all_single: self.particles.bodies.count.iter().fold(true, |all, &c| all & (c == 1)),
+            all_single: crate::state::all_lone(&self.particles.bodies.count),
             one_material: one_material(&self.particles.bodies.material),
             any_breakable: self.pair_table.iter().flatten().any(|m| m.breakable),
             dt: self.dt,
@@ -916,7 +915,7 @@ impl Simulation {
 /// Whether every body is of the same material (`body_material`, one a body).
 fn one_material(body_material: &[u32]) -> bool {
     let first = body_material.first().copied().unwrap_or(0);
-    // Folded rather than short-circuited, as the count of single spheres is.
+    // Folded rather than short-circuited, as `all_lone` is.
     body_material.iter().fold(true, |all, &k| all & (k == first))
 }
 

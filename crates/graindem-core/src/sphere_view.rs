@@ -182,7 +182,7 @@ pub(crate) fn refresh(team: &Team, state: &mut ParticleState, views: &mut Vec<Sp
         let nb = x.len();
         assert!(v.len() == nb && q.len() == nb && l.len() == nb && w.len() == nb && force.len() == nb && torque.len() == nb, "one of each a body");
         let (inertia, count, mass) = (&inertia[b0..b0 + nb], &count[b0..b0 + nb], &mass[b0..b0 + nb]);
-        if count.iter().fold(true, |all, &c| all & (c == 1)) {
+        if crate::state::all_lone(count) {
             // Single spheres only: the loop below without its clump paths, which kept more
             // values live than registers hold. A lone sphere sits at its body's centre (its
             // offset is zero, [`crate::state::Spheres::offset`]): the offsets are not read,

@@ -85,6 +85,13 @@ impl Bodies {
     }
 }
 
+/// Whether every body of `count` (their sphere counts) is a lone sphere. Folded rather than
+/// short-circuited: one vector compare per several bodies.
+#[inline]
+pub(crate) fn all_lone(count: &[u32]) -> bool {
+    count.iter().fold(true, |all, &c| all & (c == 1))
+}
+
 #[derive(Clone, Default, Serialize, Deserialize)]
 pub struct ParticleState {
     pub bodies: Bodies,
