@@ -1,11 +1,12 @@
 """Config validation, run folders and the CLI of graindem.experiments."""
 import json
+from pathlib import Path
 
 import pytest
 
 from graindem.cli import build_parser
-from graindem.experiments import run_experiment
-from graindem.experiments.config import Field, quick_scale, read_section
+from graindem.experiments import check_experiment, run_experiment
+from graindem.experiments.config import Field, load_config, quick_scale, read_section
 from graindem.experiments.runfolder import RunFolder
 
 SPEED = {"speed": Field(dimension="speed", unit="mm/min", min=1e-6, max=1.0, default=2.5e-4)}
@@ -58,3 +59,33 @@ def test_interrupted_run_folder_is_consistent_and_marked(tmp_path):
 def test_cli_has_run():
     args = build_parser().parse_args(["run", "drop-weight", "x.toml", "--seed", "3", "--quick"])
     assert args.kind == "drop-weight" and args.seed == 3 and args.quick
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "zhoumai22" / "experiments"
+
+
+@pytest.mark.parametrize("kind", ["repose", "compression", "drop_weight", "roller_mill"])
+def test_check_takes_the_example_configs(kind):
+    check_experiment(kind, EXAMPLES / f"{kind}.toml")
+
+
+@pytest.mark.parametrize("kind, section, key, value, words", [
+    ("repose", "repose", "mass", "-3 g", "repose.mass = '-3 g' is out of range"),
+    ("repose", "repose", "opening", "60 mm", "repose.opening = 60 mm must be shorter than repose.upper_length"),
+    ("repose", "grains", "spheres_per_grain", 30, "grains.spheres_per_grain = 30 is out of range"),
+    ("compression", "compression", "speed", "0 mm/min", "compression.speed = '0 mm/min' is out of range"),
+    ("compression", "compare", "grain", "C9-99", "compare.grain = 'C9-99' is not in"),
+    ("compression", "output", "threads", -1, "output.threads = -1 is out of range"),
+    ("drop_weight", "drop_weight", "grains", 0, "drop_weight.grains = 0 is out of range"),
+    ("roller_mill", "mill", "feed_height", "130 mm", "mill.feed_height = 130 mm reaches above the rolls"),
+    ("roller_mill", "mill", "roll_length", "3 mm", "mill.roll_length = 3 mm is shorter than the longest grain"),
+    ("roller_mill", "wall", "poisson", 0.7, "wall.poisson = 0.7 is out of range"),
+])
+def test_check_refuses_what_the_run_refuses_with_its_message(kind, section, key, value, words):
+    config = load_config(EXAMPLES / f"{kind}.toml")
+    config.setdefault(section, {})[key] = value
+    with pytest.raises(ValueError) as checked:
+        check_experiment(kind, config)
+    with pytest.raises(ValueError) as ran:
+        run_experiment(kind, config)
+    assert words in str(checked.value) and str(checked.value) == str(ran.value)

@@ -13,6 +13,11 @@ Stages, in order (each runnable alone with --only; one whose inputs are unchange
 
 Each stage writes stages/<name>.json under the output folder with the hash of its inputs (its
 config sections, the hashes of the stages it reads, quick mode, graindem version).
+
+Before the first stage starts, the study refuses whatever a stage of this invocation would refuse
+of the study file (with the [quick] overrides in quick mode): its settings, against their rows of
+graindem.study_settings.SETTINGS, the design's lists, and the config each campaign's runs would
+get, which the experiments check without running.
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ import contextlib
 import copy
 import hashlib
 import json
+import math
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -30,8 +36,9 @@ import pandas as pd
 
 from graindem.calibrate.output import to_jsonable, write_csv, write_json
 from graindem.campaign import STORE_NAME, RunSpec, RunStore, dask_client, graindem_version, run_campaign
+from graindem.study_settings import SETTINGS
 
-__all__ = ["STAGES", "StudyContext", "load_study_file", "run_study_file", "add_parser"]
+__all__ = ["STAGES", "StudyContext", "load_study_file", "check_study_file", "run_study_file", "add_parser"]
 
 
 @dataclass
@@ -44,6 +51,8 @@ class StudyContext:
     n_workers: int | None = None
     runner: object = None           # runner(kind, params, seed) -> dict; default graindem.experiments
     progress: bool = True
+    plan: tuple[str, ...] = ()      # the stages this invocation runs, in order
+    running: Stage | None = None    # the stage now running: it reads only the settings it declares
     results: dict = field(default_factory=dict)    # stage -> its stored record
     resources: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
     _client: object = None
@@ -60,27 +69,32 @@ class StudyContext:
 
     def section(self, name: str) -> dict:
         """A config table with the [quick] overrides of that table applied in quick mode."""
-        base = copy.deepcopy(self.config.get(name, {}))
-        return _merge(base, self.config.get("quick", {}).get(name, {})) if self.quick else base
+        base = copy.deepcopy(self._table(self.config, name, name))
+        if self.quick:
+            _merge(base, self._table(self._table(self.config, "quick", "quick"), name, f"[quick] {name}"))
+        return base
 
-    def value(self, section: str, key: str, kind=float, low=None, high=None, default=None):
-        """A number from the config, checked against its allowed range; required unless it has a
-        `default`."""
-        table = self.section(section)
-        if key not in table:
-            if default is not None:
-                return default
-            raise ValueError(f"{self.path}: [{section}] {key} is missing")
-        v = table[key]
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (kind is float or int(v) == v)
-        if not ok or (low is not None and v < low) or (high is not None and v > high):
-            raise ValueError(f"{self.path}: [{section}] {key} = {v!r}; allowed: {kind.__name__} in "
-                             f"[{low if low is not None else '-inf'}, {high if high is not None else 'inf'}]")
-        return kind(v)
+    def _table(self, parent: dict, name: str, where: str) -> dict:
+        table = parent.get(name, {})
+        if not isinstance(table, dict):
+            raise ValueError(f"{self.path}: {where} = {table!r}; allowed: a table")
+        return table
+
+    def value(self, name: str):
+        """The setting `name` ("section.key") of the study file, checked against its row of
+        graindem.study_settings.SETTINGS, with the [quick] overrides in quick mode."""
+        if self.running is not None and name not in self.running.reads:
+            raise RuntimeError(f"stage {self.running.name} reads {name} without declaring it in STAGES, "
+                               "so the checks before the study starts would pass it by")
+        setting = SETTINGS[name]
+        return setting.read(self.path, self.section(setting.section))
 
     @property
     def seed(self) -> int:
-        return self.value("study", "seed", int)
+        return self.value("study.seed")
+
+    def lab_folder(self) -> Path:
+        return self.folder / self.value("study.lab")
 
     def stage_result(self, name: str) -> dict:
         if name not in self.results:
@@ -95,16 +109,16 @@ class StudyContext:
                                 progress=self.progress,
                                 log_path=self.out / "campaign.log", label=label)
 
-    def experiment_config(self, kind: str, wheat_wheat: dict, breakage: dict | None = None) -> dict:
-        """The config of one virtual test: the study's [<kind>] experiment table, its materials
-        and the contact parameters (wheat-wall from the lab, wheat-wheat as given)."""
+    def experiment_config(self, kind: str, wheat_wheat: dict, wheat_wall: dict, breakage: dict | None = None) -> dict:
+        """The config of one virtual test: the study's [<kind>] experiment table, its materials,
+        the contact parameters and the wheat's breakage, if any."""
         table = self.section(kind)
         cfg = copy.deepcopy(table.get("experiment", {}))
         wheat = dict(self.section("wheat"))
         if breakage is not None:
             wheat.update(breakage=True, tavares=breakage)
         cfg.update(wheat=wheat, wall=self.section("wall"),
-                   contact={"wheat_wheat": wheat_wheat, "wheat_wall": self.stage_result("lab")["wheat_wall"]})
+                   contact={"wheat_wheat": wheat_wheat, "wheat_wall": wheat_wall})
         if self.quick:
             cfg.setdefault("quick", True)   # the experiment's own quick scale unless the study sets one
         return cfg
@@ -135,7 +149,7 @@ def load_study_file(path) -> dict:
 def _lab(ctx: StudyContext) -> dict:
     from graindem.calibrate.study import run_study
 
-    lab_dir = ctx.folder / ctx.section("study").get("lab", ".")
+    lab_dir = ctx.lab_folder()
     table = run_study(lab_dir, ctx.out / "lab")
     results = json.loads((ctx.out / "lab" / "results.json").read_text())
     contact = pd.DataFrame(results["contact_parameters"])
@@ -144,7 +158,7 @@ def _lab(ctx: StudyContext) -> dict:
     names = {"restitution": "restitution", "static_friction": "friction", "rolling_friction": "rolling_friction"}
     wheat_wall = {field_: float(overall.loc[param, "mean"]) for param, field_ in names.items()}
     aor = results["angle_of_repose"]
-    target = ctx.section("doe").get("target", "lab")
+    target = ctx.value("doe.target")
     return {"wheat_wall": wheat_wall, "contact_parameters": results["contact_parameters"],
             "measured_angle": {"mean_deg": aor["mean_deg"], "sd_deg": aor["sd_deg"], "n": aor["n"],
                                "values_deg": aor["values_deg"], "image_deg": results["repose_image"]["angle_deg"]},
@@ -153,16 +167,34 @@ def _lab(ctx: StudyContext) -> dict:
             "reproduction": table.to_dict(orient="records"), "results_json": str(ctx.out / "lab" / "results.json")}
 
 
+_DESIGN_FACTORS = ("restitution", "friction", "rolling_friction")   # of the wheat-wheat contact
+
+
+def _is_range(r) -> bool:
+    return (isinstance(r, list) and len(r) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                         and math.isfinite(x) for x in r) and r[0] < r[1])
+
+
+# [doe] key -> what each of its 3 entries must be, whether they must differ, and what is allowed
+_DESIGN_LISTS = {
+    "factors": (lambda f: f in _DESIGN_FACTORS, True,
+                "restitution, friction and rolling_friction (of the wheat-wheat contact), each once"),
+    "labels": (lambda lab: isinstance(lab, str) and lab != "", True, "3 different names"),
+    "ranges": (_is_range, False, "3 [low, high] pairs of finite numbers, low < high"),
+}
+
+
 def _design(ctx: StudyContext) -> tuple[pd.DataFrame, list[str], dict]:
     from graindem.calibrate.doe import box_behnken
 
     doe = ctx.section("doe")
-    for key in ("factors", "labels", "ranges"):
-        if not isinstance(doe.get(key), list) or len(doe[key]) != 3:
-            raise ValueError(f"{ctx.path}: [doe] {key} = {doe.get(key)!r}; allowed: a list of 3 "
-                             "(restitution, friction, rolling_friction of the wheat-wheat contact)")
+    for key, (entry_ok, distinct, allowed) in _DESIGN_LISTS.items():
+        v = doe.get(key)
+        ok = isinstance(v, list) and len(v) == 3 and all(entry_ok(x) for x in v)
+        if not ok or (distinct and len(set(v)) < 3):
+            raise ValueError(f"{ctx.path}: [doe] {key} = {v!r}; allowed: a list of {allowed}")
     ranges = {lab: tuple(map(float, r)) for lab, r in zip(doe["labels"], doe["ranges"])}
-    design = box_behnken(ranges, center=ctx.value("doe", "center", int, 1, 50))
+    design = box_behnken(ranges, center=ctx.value("doe.center"))
     return design, doe["labels"], ranges
 
 
@@ -172,11 +204,17 @@ def _wheat_wheat(ctx: StudyContext, point: dict) -> dict:
     return {f: float(point[lab]) for f, lab in zip(doe["factors"], doe["labels"])}
 
 
+def _design_configs(ctx: StudyContext, design: pd.DataFrame, wheat_wall: dict) -> list[dict]:
+    """The repose config of each design run."""
+    return [ctx.experiment_config("repose", _wheat_wheat(ctx, row), wheat_wall) for _, row in design.iterrows()]
+
+
 def _doe(ctx: StudyContext) -> dict:
     design, labels, _ = _design(ctx)
     base = ctx.seed
-    specs = [RunSpec("repose", ctx.experiment_config("repose", _wheat_wheat(ctx, row)), base + int(row["run"]))
-             for _, row in design.iterrows()]   # one seed per run: the centre replicates differ only by packing
+    configs = _design_configs(ctx, design, ctx.stage_result("lab")["wheat_wall"])
+    # one seed per run: the centre replicates differ only by packing
+    specs = [RunSpec("repose", cfg, base + int(run)) for cfg, run in zip(configs, design["run"])]
     records = ctx.campaign(specs, "doe")
     design["seed"] = [s.seed for s in specs]
     design["run_key"] = [r.key for r in records]
@@ -235,7 +273,7 @@ def _solve(ctx: StudyContext) -> dict:
 
     fit, labels = _surface(ctx)
     target = ctx.stage_result("lab")["target_deg"]
-    confidence = float(ctx.section("doe").get("confidence", 0.95))
+    confidence = ctx.value("doe.confidence")
     try:
         sol = fit.solve(target, confidence=confidence)
         why = (f"the surface reaches the measured {target:.3f} deg; of the points that give it, the one "
@@ -248,7 +286,7 @@ def _solve(ctx: StudyContext) -> dict:
     # The runs take the solution to a few significant figures, as a user would write it down: its
     # last bits come from the optimiser and LAPACK and differ between machines, and a repose pile is
     # chaotic in its inputs, so the exact floats would give other verification piles on another machine.
-    digits = ctx.value("doe", "solution_digits", int, 1, 15, default=4)
+    digits = ctx.value("doe.solution_digits")
     run_at = {lab: float(f"{v:.{digits}g}") for lab, v in sol.actual.items()}
     return {"target_deg": target, "parameters": sol.actual, "coded": sol.coded, "predicted_deg": sol.predicted,
             "prediction_interval_deg": sol.prediction_interval, "confidence": confidence, "why": why,
@@ -259,9 +297,9 @@ def _solve(ctx: StudyContext) -> dict:
 
 def _verify(ctx: StudyContext) -> dict:
     sol = ctx.stage_result("solve")
-    n = ctx.value("verification", "replicates", int, 1, 100)
-    offset = ctx.value("verification", "seed_offset", int, 0)
-    cfg = ctx.experiment_config("repose", sol["wheat_wheat"])
+    n = ctx.value("verification.replicates")
+    offset = ctx.value("verification.seed_offset")
+    cfg = ctx.experiment_config("repose", sol["wheat_wheat"], ctx.stage_result("lab")["wheat_wall"])
     records = ctx.campaign([RunSpec("repose", cfg, ctx.seed + offset + i) for i in range(n)], "verify")
     angles = np.array([r.result["angle_deg"] for r in records if r.ok])
     measured = ctx.stage_result("lab")["measured_angle"]
@@ -286,29 +324,26 @@ def _tavares(ctx: StudyContext) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IllConditionedWarning)
         size = fit_size_effect(classes["centre_mm"].to_numpy() * 1e-3, classes["e50"].to_numpy())
-    t10 = ctx.section("tavares")
     sigma = float(np.average(classes["sigma"], weights=comp["class_weights"]))
     params = {"e_inf": f"{size.e_inf} J/kg", "d0": f"{size.d0} m", "phi": size.phi, "sigma": sigma,
-              "gamma": lab["damage"]["gamma"], "a": float(t10.get("a", 0.5)), "b": float(t10.get("b", 0.1808))}
+              "gamma": lab["damage"]["gamma"], "a": ctx.value("tavares.a"), "b": ctx.value("tavares.b")}
     return {"classes": classes, "class_weights": comp["class_weights"], "weighted_e50": comp["weighted_e50"],
             "size_effect": {"e_inf_J_per_kg": size.e_inf, "d0_m": size.d0, "phi": size.phi, "r2": size.r2,
                             "stderr": size.stderr, "condition_number": size.condition_number,
                             "warnings": [str(w.message) for w in caught] + list(size.warnings)},
             "damage": {"gamma": lab["damage"]["gamma"], "rmse": lab["damage"]["rmse"]},
-            "t10": {"a": params["a"], "b": params["b"], "source": t10.get("t10_source", "")},
+            "t10": {"a": params["a"], "b": params["b"], "source": ctx.value("tavares.t10_source")},
             "engine_parameters": params}
 
 
 def _experimental_curve(ctx: StudyContext) -> pd.DataFrame:
     """The lab curve of the grain named in [compression] experimental_grain (mm, N)."""
     grains = pd.read_csv(ctx.out / "lab" / "synthetic" / "compression_grains.csv")
-    name = ctx.section("compression").get("experimental_grain", "median")
+    name = ctx.value("compression.experimental_grain")
     if name == "median":
         order = grains["fracture_work"].sort_values().index
         name = grains.loc[order[len(order) // 2], "grain"]
-    if name not in set(grains["grain"]):
-        raise ValueError(f"{ctx.path}: [compression] experimental_grain = {name!r}; allowed: 'median' or one of "
-                         f"{', '.join(grains['grain'][:5])}, ...")
+    _refuse_unknown_grain(ctx, name, grains["grain"])
     from graindem.calibrate.study import load_study
     from graindem.lab import compression
 
@@ -319,6 +354,12 @@ def _experimental_curve(ctx: StudyContext) -> pd.DataFrame:
     upto = c["displacement"] <= g["fracture_displacement"]
     return pd.DataFrame({"grain": name, "displacement_mm": c.loc[upto, "displacement"] * 1e3,
                          "force_N": c.loc[upto, "force"]})
+
+
+def _refuse_unknown_grain(ctx: StudyContext, name: str, grains: pd.Series) -> None:
+    if name not in set(grains):
+        raise ValueError(f"{ctx.path}: [compression] experimental_grain = {name!r}; allowed: 'median' or one of "
+                         f"{', '.join(map(str, grains[:5]))}, ...")
 
 
 def curve_agreement(sim_mm, sim_n, exp_mm, exp_n) -> dict:
@@ -339,9 +380,10 @@ def curve_agreement(sim_mm, sim_n, exp_mm, exp_n) -> dict:
 def _compression(ctx: StudyContext) -> dict:
     from graindem.calibrate.study import load_study
 
-    n = ctx.value("compression", "replicates", int, 1, 100)
+    n = ctx.value("compression.replicates")
     breakage = ctx.stage_result("tavares")["engine_parameters"]
-    cfg = ctx.experiment_config("compression", ctx.stage_result("solve")["wheat_wheat"], breakage)
+    cfg = ctx.experiment_config("compression", ctx.stage_result("solve")["wheat_wheat"],
+                                ctx.stage_result("lab")["wheat_wall"], breakage)
     records = ctx.campaign([RunSpec("compression", cfg, ctx.seed + i) for i in range(n)], "compression")
     ok = [r for r in records if r.ok]
     published = load_study(ctx.stage_result("lab")["lab_folder"]).published["compression"]
@@ -382,9 +424,10 @@ MILL_KEYS = ("grains_fed", "broken_fraction", "feed_d50_mm", "product_d50_mm", "
 def _mill(ctx: StudyContext) -> dict:
     """Roller milling (section 4.3) with the calibrated wheat: the solved grain-grain contact,
     the lab's wheat-iron contact and the fitted Tavares parameters."""
-    n = ctx.value("mill", "replicates", int, 1, 100)
+    n = ctx.value("mill.replicates")
     breakage = ctx.stage_result("tavares")["engine_parameters"]
-    cfg = ctx.experiment_config("mill", ctx.stage_result("solve")["wheat_wheat"], breakage)
+    cfg = ctx.experiment_config("mill", ctx.stage_result("solve")["wheat_wheat"],
+                                ctx.stage_result("lab")["wheat_wall"], breakage)
     records = ctx.campaign([RunSpec("roller_mill", cfg, ctx.seed + i) for i in range(n)], "mill")
     runs = [{"seed": r.seed, "status": r.status, "error": r.error, "run_key": r.key,
              **({k: r.result.get(k) for k in MILL_KEYS} if r.ok else {})} for r in records]
@@ -408,6 +451,66 @@ def _report(ctx: StudyContext) -> dict:
     return write_report(ctx)
 
 
+# ---------------------------------------------------------------- checks before the first stage
+
+# Stand-ins, in the checks before the study starts, for what a stage's runs take from the stages
+# before it: the lab's wheat-wall contact, the solved wheat-wheat one, the fitted breakage. They
+# are fixed values well inside what the experiments allow and no setting of the study file, so
+# that they neither hide nor raise an error of the user's ([tavares] a and b, the breakage's
+# settings, have the engine's own ranges in SETTINGS).
+_STAND_IN_CONTACT = {"restitution": 0.5, "friction": 0.5, "rolling_friction": 0.05}
+_STAND_IN_BREAKAGE = {"e_inf": "73.4 J/kg", "d0": "5.34 mm", "phi": 12.63, "sigma": 0.32, "gamma": 5.0,
+                      "a": 0.5, "b": 0.1808}
+
+
+def _check_runs(ctx: StudyContext, stage: str, section: str, kind: str, cfg: dict, at: str = "") -> None:
+    """The config of a stage's runs, refused as the experiment would refuse it, without running it."""
+    from graindem.experiments import check_experiment
+
+    try:
+        check_experiment(kind, cfg)
+    except ValueError as exc:
+        raise ValueError(f"{ctx.path}: the {stage} stage's {kind} runs{at} would refuse their config "
+                         f"([{section}.experiment], [wheat], [wall]): {exc}") from None
+
+
+def _check_design_runs(ctx: StudyContext) -> None:
+    design, labels, _ = _design(ctx)
+    for cfg, (_, row) in zip(_design_configs(ctx, design, _STAND_IN_CONTACT), design.iterrows()):
+        point = ", ".join(f"{lab} = {row[lab]:g}" for lab in labels)
+        at = f" at design run {int(row['run'])} ({point}, from [doe] ranges)"
+        _check_runs(ctx, "doe", "repose", "repose", cfg, at)
+
+
+def _check_verify_runs(ctx: StudyContext) -> None:
+    cfg = ctx.experiment_config("repose", _STAND_IN_CONTACT, _STAND_IN_CONTACT)
+    _check_runs(ctx, "verify", "repose", "repose", cfg)
+
+
+def _check_compression(ctx: StudyContext) -> None:
+    """The compression runs' config, and the experimental grain among the lab's compression tests."""
+    from graindem.calibrate.study import load_study
+    from graindem.lab import compression
+
+    cfg = ctx.experiment_config("compression", _STAND_IN_CONTACT, _STAND_IN_CONTACT, _STAND_IN_BREAKAGE)
+    _check_runs(ctx, "compression", "compression", "compression", cfg)
+    name = ctx.value("compression.experimental_grain")
+    if name != "median":
+        # the lab folder the stage reads: this invocation's lab stage's, else the stored one's
+        folder = ctx.lab_folder() if "lab" in ctx.plan else ctx.stage_result("lab")["lab_folder"]
+        grains = compression.read_table(load_study(folder).path("synthetic", "compression_grains"),
+                                        compression.GRAIN_COLUMNS)
+        _refuse_unknown_grain(ctx, name, grains["grain"])
+
+
+def _check_mill_runs(ctx: StudyContext) -> None:
+    cfg = ctx.experiment_config("mill", _STAND_IN_CONTACT, _STAND_IN_CONTACT, _STAND_IN_BREAKAGE)
+    _check_runs(ctx, "mill", "mill", "roller_mill", cfg)
+
+
+EVERY_STAGE = ("study.seed",)   # every stage's record carries the seed
+
+
 @dataclass(frozen=True)
 class Stage:
     name: str
@@ -415,21 +518,49 @@ class Stage:
     needs: tuple[str, ...]          # stages whose results it reads
     sections: tuple[str, ...]       # config tables it reads
     campaign: bool = False          # runs simulations: the runner and run store matter
+    settings: tuple[str, ...] = ()  # the rows of SETTINGS it reads (besides EVERY_STAGE)
+    check: object = None            # check(ctx): what else of the study file it would refuse, without running
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        return EVERY_STAGE + self.settings
 
 
 STAGES = (
-    Stage("lab", _lab, (), ("study", "doe")),
-    Stage("doe", _doe, ("lab",), ("study", "doe", "repose", "wheat", "wall"), campaign=True),
-    Stage("rsm", _rsm, ("doe",), ("doe",)),
-    Stage("solve", _solve, ("lab", "doe"), ("doe",)),
-    Stage("verify", _verify, ("lab", "solve"), ("study", "verification", "repose", "wheat", "wall"), campaign=True),
-    Stage("tavares", _tavares, ("lab",), ("tavares",)),
+    Stage("lab", _lab, (), ("study", "doe"), settings=("study.lab", "doe.target")),
+    Stage("doe", _doe, ("lab",), ("study", "doe", "repose", "wheat", "wall"), campaign=True,
+          settings=("doe.center",), check=_check_design_runs),
+    Stage("rsm", _rsm, ("doe",), ("doe",), settings=("doe.center",), check=_design),
+    Stage("solve", _solve, ("lab", "doe"), ("doe",), settings=("doe.center", "doe.confidence", "doe.solution_digits"),
+          check=_design),
+    Stage("verify", _verify, ("lab", "solve"), ("study", "verification", "repose", "wheat", "wall"), campaign=True,
+          settings=("verification.replicates", "verification.seed_offset"), check=_check_verify_runs),
+    Stage("tavares", _tavares, ("lab",), ("tavares",), settings=("tavares.a", "tavares.b", "tavares.t10_source")),
     Stage("compression", _compression, ("lab", "solve", "tavares"),
-          ("study", "compression", "wheat", "wall"), campaign=True),
-    Stage("mill", _mill, ("lab", "solve", "tavares"), ("study", "mill", "wheat", "wall"), campaign=True),
-    Stage("report", _report, ("lab", "doe", "rsm", "solve", "verify", "tavares", "compression", "mill"), ("study",)),
+          ("study", "compression", "wheat", "wall"), campaign=True,
+          settings=("compression.replicates", "compression.experimental_grain"), check=_check_compression),
+    Stage("mill", _mill, ("lab", "solve", "tavares"), ("study", "mill", "wheat", "wall"), campaign=True,
+          settings=("mill.replicates",), check=_check_mill_runs),
+    Stage("report", _report, ("lab", "doe", "rsm", "solve", "verify", "tavares", "compression", "mill"), ("study",),
+          settings=("study.name", "doe.center"), check=_design),   # the report draws the fitted surface
 )
 STAGE_NAMES = tuple(s.name for s in STAGES)
+
+
+def _preflight(ctx: StudyContext) -> None:
+    """Refuse, before the first stage starts, what a stage of this invocation would refuse: an
+    earlier stage it needs that is neither stored nor run now, a setting out of its range, a
+    config its runs would not take."""
+    stages = [s for s in STAGES if s.name in ctx.plan]
+    for stage in stages:
+        for need in stage.needs:
+            if need not in ctx.plan:
+                ctx.stage_result(need)   # refuses on a missing upstream result
+    for stage in stages:
+        for name in stage.reads:
+            ctx.value(name)
+        if stage.check is not None:
+            stage.check(ctx)
 
 
 def _stage_file(ctx: StudyContext, name: str) -> Path:
@@ -447,7 +578,7 @@ def _inputs_hash(ctx: StudyContext, stage: Stage) -> str:
     if stage.name == "lab":
         from graindem.calibrate.study import _inputs_hash as lab_files_hash, load_study
 
-        inputs["lab_files"] = lab_files_hash(load_study(ctx.folder / ctx.section("study").get("lab", ".")))
+        inputs["lab_files"] = lab_files_hash(load_study(ctx.lab_folder()))
     if stage.campaign and ctx.runner is not None:
         inputs["runner"] = f"{ctx.runner.__module__}.{ctx.runner.__qualname__}"
     return _digest(inputs)
@@ -462,26 +593,41 @@ def _load_records(ctx: StudyContext) -> None:
 
 def run_study_file(path, only: str | None = None, quick: bool = False, out=None, scheduler: str | None = None,
                    n_workers: int | None = None, runner=None, progress: bool = True, log=print) -> dict:
-    """Run the study (or the stage `only`); returns {stage: "ran" | "unchanged"}."""
+    """Run the study (or the stage `only`); returns {stage: "ran" | "unchanged"}. Every setting
+    the stages read is checked before the first one starts (see check_study_file)."""
+    ctx = _open_study(path, only, quick, out, scheduler, n_workers, runner, progress)
+    with ctx.resources:
+        return _run_stages(ctx, log)
+
+
+def check_study_file(path, only: str | None = None, quick: bool = False, out=None) -> None:
+    """Refuse, running nothing, what run_study_file with these options would refuse of the study
+    file in any of its stages: a ValueError naming the file, the [section] key, the value and
+    what is allowed."""
+    _open_study(path, only, quick, out)
+
+
+def _open_study(path, only, quick, out, scheduler=None, n_workers=None, runner=None, progress=True) -> StudyContext:
+    """The study file read, its stored stage records loaded, and what the stages of this
+    invocation would refuse of it refused."""
     path = Path(path)
     config = load_study_file(path)
     if only is not None and only not in STAGE_NAMES:
         raise ValueError(f"--only {only!r}; allowed: {', '.join(STAGE_NAMES)}")
-    default_out = config.get("study", {}).get("out", "out/study") + ("-quick" if quick else "")
+    default_out = SETTINGS["study.out"].read(path, config.get("study", {})) + ("-quick" if quick else "")
     ctx = StudyContext(path, config, Path(out) if out is not None else path.parent / default_out, quick, scheduler,
-                       n_workers, runner, progress)
+                       n_workers, runner, progress, plan=STAGE_NAMES if only is None else (only,))
     _load_records(ctx)
-    with ctx.resources:
-        return _run_stages(ctx, only, log)
+    _preflight(ctx)
+    return ctx
 
 
-def _run_stages(ctx: StudyContext, only: str | None, log) -> dict:
+def _run_stages(ctx: StudyContext, log) -> dict:
     status = {}
     for stage in STAGES:
-        if only is not None and stage.name != only:
+        if stage.name not in ctx.plan:
             continue
-        for need in stage.needs:
-            ctx.stage_result(need)   # refuses to run on missing upstream results
+        ctx.running = stage
         digest = _inputs_hash(ctx, stage)
         old = ctx.results.get(stage.name)
         if old is not None and old["inputs_hash"] == digest:

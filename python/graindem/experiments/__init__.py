@@ -8,11 +8,29 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["KINDS", "run_experiment"]
+__all__ = ["KINDS", "check_experiment", "run_experiment"]
 
-# kind -> module under graindem.experiments holding `run(config, seed, folder, progress)`
+# kind -> module under graindem.experiments holding `run(config, seed, folder, progress)` and `check(config)`
 KINDS = {"repose": "repose", "compression": "compression", "drop_weight": "drop_weight",
          "roller_mill": "roller_mill"}
+
+
+def _module(kind: str):
+    """The name of an experiment kind and the module that runs it."""
+    import importlib
+
+    name = KINDS.get(str(kind).replace("-", "_"))
+    if name is None:
+        raise ValueError(f"kind = {kind!r}: allowed are {', '.join(KINDS)}")
+    return name, importlib.import_module(f"graindem.experiments.{name}")
+
+
+def check_experiment(kind: str, config) -> None:
+    """Refuse a config as `run_experiment` would before it simulates (the same ValueError, naming
+    the field), without running anything: the parse of every section the run reads."""
+    from graindem.experiments.config import load_config
+
+    _module(kind)[1].check(load_config(config))
 
 
 def run_experiment(kind: str, config, seed: int = 0, out_dir=None, progress: bool = False) -> dict:
@@ -42,15 +60,10 @@ def run_experiment(kind: str, config, seed: int = 0, out_dir=None, progress: boo
     Raises ValueError naming the field on a bad config and graindem.SimulationError when the
     engine stops a run as unstable.
     """
-    import importlib
-
     from graindem.experiments.config import load_config
     from graindem.experiments.runfolder import RunFolder
 
-    name = KINDS.get(str(kind).replace("-", "_"))
-    if name is None:
-        raise ValueError(f"kind = {kind!r}: allowed are {', '.join(KINDS)}")
-    module = importlib.import_module(f"graindem.experiments.{name}")
+    name, module = _module(kind)
     raw = load_config(config)
     folder = RunFolder(Path(out_dir), kind=name, config=raw, seed=seed) if out_dir is not None else None
     if folder is None:

@@ -21,12 +21,12 @@ import numpy as np
 import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
 from graindem.experiments.physics import SECTIONS
-from graindem.experiments.running import run_until, setup_output, start_run
+from graindem.experiments.running import read_run_sections, run_until, setup_output, start_run
 from graindem.lab.compression import CURVE_COLUMNS, fracture_energy, fracture_point
 from graindem.lab.readers import read_table
 from graindem.plotting import new_figure
 
-__all__ = ["FIELDS", "COMPARE_FIELDS", "run", "compare_curves"]
+__all__ = ["FIELDS", "COMPARE_FIELDS", "check", "run", "compare_curves"]
 
 FIELDS = {
     "indenter": Field(kind="choice", choices=("flat", "cylinder"), default="flat"),
@@ -105,6 +105,12 @@ def compare_curves(sim_disp, sim_force, exp_disp, exp_force, p) -> dict:
     return out
 
 
+def _read_compare(config: dict):
+    """The [compare] section and the experimental curve it names (None without one)."""
+    cmp = read_section(config, "compare", COMPARE_FIELDS)
+    return cmp, _experimental_curve(cmp) if cmp["curve"] is not None else None
+
+
 def _experimental_curve(cmp: dict):
     table = read_table(cmp["curve"], CURVE_COLUMNS, sheet=cmp["sheet"])
     grain = cmp["grain"] if cmp["grain"] is not None else table["grain"].iloc[0]
@@ -128,10 +134,16 @@ def _figure(disp, force, metrics, experiment):
     return fig
 
 
+def check(config: dict) -> None:
+    """Refuses, without simulating, a config `run` would refuse before it starts (the same messages)."""
+    _read(config)
+    _read_compare(config)
+    read_run_sections(config)
+
+
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
     p = _read(config)
-    cmp = read_section(config, "compare", COMPARE_FIELDS)
-    experiment = _experimental_curve(cmp) if cmp["curve"] is not None else None
+    cmp, experiment = _read_compare(config)
     physics, factory, output, rng, sim = start_run(config, seed, folder, "compression", p, compare=cmp)
     grain = factory.next(rng)
     gid = grain.add(sim, (0.0, 0.0, grain.half_thickness), physics.wheat)

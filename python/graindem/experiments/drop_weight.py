@@ -18,11 +18,11 @@ import numpy as np
 import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
 from graindem.experiments.physics import SECTIONS
-from graindem.experiments.running import run_until, setup_output, start_run
+from graindem.experiments.running import read_run_sections, run_until, setup_output, start_run
 from graindem.lab.drop_weight import collision_energy_ratio, impact_energy, plane_strain_modulus
 from graindem.plotting import new_figure
 
-__all__ = ["FIELDS", "run"]
+__all__ = ["FIELDS", "check", "run"]
 
 FIELDS = {
     "ball_mass": Field(dimension="mass", unit="g", min=1e-6, max=10.0, default=0.032),
@@ -44,6 +44,12 @@ def _read(config: dict) -> dict:
     p["max_impacts"] = max(1, int(round(p["max_impacts"] * s)))
     p["quick_scale"] = s
     return p
+
+
+def check(config: dict) -> None:
+    """Refuses, without simulating, a config `run` would refuse before it starts (the same messages)."""
+    _read(config)
+    read_run_sections(config)
 
 
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import graindem as gd
 from graindem.experiments.config import Field, read_section
 
-__all__ = ["SECTIONS", "Physics", "read_physics"]
+__all__ = ["SECTIONS", "TAVARES_FIELDS", "Physics", "read_physics"]
 
 SECTIONS = {"wheat", "wall", "contact"}
 
@@ -17,7 +17,7 @@ _SOLID = {
     "poisson": Field(min=-0.99, max=0.49),
     "breakage": Field(kind="boolean", default=False, help="Tavares breakage from [wheat.tavares]"),
 }
-_TAVARES = {
+TAVARES_FIELDS = {
     "e_inf": Field(dimension="specific_energy", unit="J/kg", min=0.0, max=1e7),
     "d0": Field(dimension="length", unit="mm", min=0.0, max=1.0),
     "phi": Field(min=0.0, max=50.0),
@@ -59,7 +59,7 @@ def read_physics(config: dict) -> Physics:
     wall = read_section(config, "wall", {k: f for k, f in _SOLID.items() if k != "breakage"})
     breakage = None
     if wheat["breakage"]:
-        breakage = gd.Tavares(**read_section(config, "wheat.tavares", _TAVARES))
+        breakage = gd.Tavares(**read_section(config, "wheat.tavares", TAVARES_FIELDS))
     contacts = config.get("contact", {})
     unknown = sorted(set(contacts) - {"wheat_wheat", "wheat_wall"})
     if unknown:

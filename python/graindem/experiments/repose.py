@@ -36,10 +36,10 @@ import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
 from graindem.experiments.grains import GrainFactory, random_orientations
 from graindem.experiments.physics import SECTIONS
-from graindem.experiments.running import run_until, setup_output, start_run
+from graindem.experiments.running import read_run_sections, run_until, setup_output, start_run
 from graindem.plotting import new_figure
 
-__all__ = ["FIELDS", "run", "pile_angle", "pile_angles"]
+__all__ = ["FIELDS", "check", "run", "pile_angle", "pile_angles"]
 
 FIELDS = {
     "mass": Field(dimension="mass", unit="g", min=1e-5, max=10.0, min_exclusive=True, default=0.05),
@@ -225,6 +225,13 @@ def _history_figure(series, t_open, rest_ke):
     bottom.legend(loc="lower right")
     top.set_title("angle of repose: the run's history")
     return fig
+
+
+def check(config: dict) -> None:
+    """Refuses, without simulating, a config `run` would refuse before it starts (the same messages)."""
+    factory = GrainFactory(config)
+    _read(config, factory.max_length())
+    read_run_sections(config, factory)
 
 
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:

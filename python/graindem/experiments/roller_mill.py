@@ -41,10 +41,10 @@ import graindem as gd
 from graindem.experiments.config import Field, known_sections, quick_scale, read_section
 from graindem.experiments.grains import random_orientations
 from graindem.experiments.physics import SECTIONS
-from graindem.experiments.running import run_until, setup_output, start_run
+from graindem.experiments.running import read_run_sections, run_until, setup_output, start_run
 from graindem.plotting import new_figure
 
-__all__ = ["FIELDS", "SIEVES_MM", "Rolls", "add_rolls", "draw_passing", "nip_angle", "run"]
+__all__ = ["FIELDS", "SIEVES_MM", "Rolls", "add_rolls", "check", "draw_passing", "nip_angle", "run"]
 
 FIELDS = {
     "roll_diameter": Field(dimension="length", unit="mm", min=1e-3, max=2.0, default=0.25),
@@ -90,6 +90,19 @@ def _read(config: dict) -> dict:
     p["grains"] = max(1, int(round(p["grains"] * s)))
     p["quick_scale"] = s
     return p
+
+
+def _check_slot(p: dict, factory) -> None:
+    """The slot and the longest grain fit between the rolls at the feed height."""
+    longest = factory.max_length()
+    if longest > p["roll_length"]:
+        raise ValueError(f"mill.roll_length = {p['roll_length'] * 1e3:g} mm is shorter than the longest grain "
+                         f"({longest * 1e3:.3g} mm); allowed: at least the grain length")
+    if p["feed_width"] + longest > p["opening_at_feed"]:
+        raise ValueError(f"mill.feed_height = {p['feed_height'] * 1e3:g} mm: the rolls are "
+                         f"{p['opening_at_feed'] * 1e3:.3g} mm apart there, less than mill.feed_width "
+                         f"({p['feed_width'] * 1e3:g} mm) plus the longest grain ({longest * 1e3:.3g} mm); "
+                         "allowed: a feed height where they fit (higher), or a narrower slot")
 
 
 def nip_angle(roll_radius: float, gap: float, diameter: float) -> float:
@@ -153,18 +166,6 @@ class _Feed:
     def done(self) -> bool:
         return len(self.fed) >= self.p["grains"]
 
-    def check_slot(self) -> None:
-        """The slot and the longest grain fit between the rolls at the feed height."""
-        p, longest = self.p, self.factory.max_length()
-        if longest > p["roll_length"]:
-            raise ValueError(f"mill.roll_length = {p['roll_length'] * 1e3:g} mm is shorter than the longest grain "
-                             f"({longest * 1e3:.3g} mm); allowed: at least the grain length")
-        if p["feed_width"] + longest > p["opening_at_feed"]:
-            raise ValueError(f"mill.feed_height = {p['feed_height'] * 1e3:g} mm: the rolls are "
-                             f"{p['opening_at_feed'] * 1e3:.3g} mm apart there, less than mill.feed_width "
-                             f"({p['feed_width'] * 1e3:g} mm) plus the longest grain ({longest * 1e3:.3g} mm); "
-                             "allowed: a feed height where they fit (higher), or a narrower slot")
-
     def top_up(self, t: float) -> None:
         """Adds the grains due by time t (mass fed up to feed_rate · t), one attempt each."""
         p = self.p
@@ -217,13 +218,19 @@ def _quantile_mm(sizes_mm, masses, fines: float, d_min_mm: float, q: float) -> f
     return float(np.exp(np.interp(q, share, np.log(size))))
 
 
+def check(config: dict) -> None:
+    """Refuses, without simulating, a config `run` would refuse before it starts (the same messages)."""
+    p = _read(config)
+    _check_slot(p, read_run_sections(config)[1])
+
+
 def run(config: dict, seed: int = 0, folder=None, progress: bool = False) -> dict:
     p = _read(config)
     physics, factory, output, rng, sim = start_run(config, seed, folder, "mill", p)
+    _check_slot(p, factory)
     sim.max_overlap_fraction = p["max_overlap"]
     rolls = add_rolls(sim, p["roll_diameter"], p["roll_length"], p["gap"], p["fast_speed"], p["speed_ratio"], physics.wall)
     feed = _Feed(sim, factory, physics, p, rng)
-    feed.check_slot()
     feed.top_up(0.0)
     setup_output(sim, output, folder)
 

@@ -12,7 +12,7 @@ from graindem.experiments.grains import GrainFactory
 from graindem.experiments.physics import read_physics
 from graindem.progress import Progress
 
-__all__ = ["OUTPUT_FIELDS", "read_output", "start_run", "run_until"]
+__all__ = ["OUTPUT_FIELDS", "read_output", "read_run_sections", "start_run", "run_until"]
 
 OUTPUT_FIELDS = {
     "vtk_interval": Field(dimension="time", unit="s", min=0.0, max=1e3, default=0.0,
@@ -25,15 +25,21 @@ def read_output(config: dict) -> dict:
     return read_section(config, "output", OUTPUT_FIELDS)
 
 
+def read_run_sections(config: dict, factory=None):
+    """The sections every experiment reads besides its own, checked: materials and contacts,
+    grains (`factory`, if already made) and output. Returns (physics, factory, output)."""
+    physics = read_physics(config)
+    factory = factory if factory is not None else GrainFactory(config)
+    return physics, factory, read_output(config)
+
+
 def start_run(config: dict, seed: int, folder, section: str, p: dict, factory=None, **extra):
     """What every experiment starts with: its materials, grains (`factory`, if already made)
     and output settings read from the config; the parameters used recorded in the run folder
     (if any): its own section `p`, the grains, any `extra` sections, output, materials and
     contacts; a random stream and a simulation under gravity with the contacts set.
     Returns (physics, factory, output, rng, sim)."""
-    physics = read_physics(config)
-    factory = factory if factory is not None else GrainFactory(config)
-    output = read_output(config)
+    physics, factory, output = read_run_sections(config, factory)
     if folder is not None:
         folder.record_parameters({section: p, "grains": factory.cfg, **extra, "output": output, "wheat": physics.wheat,
                                   "wall": physics.wall, "wheat_wheat": physics.wheat_wheat,

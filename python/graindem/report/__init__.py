@@ -102,7 +102,7 @@ def write_report(ctx) -> dict:
     for sid, heading in SECTIONS.items():
         html_figs = "".join(figure(path, cap) for path, cap in figs[sid])
         sections.append((sid, heading, bodies[sid] + html_figs))
-    title = ctx.section("study").get("name", ctx.path.stem) + (" (quick mode)" if ctx.quick else "")
+    title = (ctx.value("study.name") or ctx.path.stem) + (" (quick mode)" if ctx.quick else "")
     report_html = out / "report.html"
     atomic_write(report_html, lambda fh: fh.write(page(f"graindem study: {title}", sections)))
     data = {"title": title, "provenance": _provenance_data(ctx), "stages": r,
