@@ -5,6 +5,7 @@ import re
 import cloudpickle
 import pytest
 
+from graindem.cli import main
 from graindem.study import STAGES, StudyContext, check_study_file, load_study_file, run_study_file
 from graindem.study_settings import SETTINGS
 from test_study import LAB, run_quick_study
@@ -143,3 +144,61 @@ def test_a_missing_setting_takes_its_default_or_is_refused():
     assert SETTINGS["doe.confidence"].read("s.toml", {}) == 0.95
     refused("s.toml: [verification] replicates is missing; allowed: int in [1, 100]",
             lambda: SETTINGS["verification.replicates"].read("s.toml", {}))
+
+
+QUICK_TABLES = "compression, doe, mill, repose, study, tavares, verification, wall, wheat"   # all but quick
+# name -> (text of examples/zhoumai22/study.toml, what it becomes, the message that refuses it)
+UNKNOWN_KEYS = {
+    "study table": ("solution_digits = 4", "solution_digit = 4",
+                    ("[doe] solution_digit is unknown (did you mean solution_digits?); "
+                     "allowed: center, confidence, factors, labels, ranges, solution_digits, target")),
+    "no close key": ("replicates = 3\n\n[mill.experiment.mill]", "runs = 3\n\n[mill.experiment.mill]",
+                     "[mill] runs is unknown; allowed: experiment, replicates"),
+    "quick override": ("verification = { replicates = 2 }", "verification = { replicate = 2 }",
+                       ("[quick.verification] replicate is unknown (did you mean replicates?); "
+                        "allowed: replicates, seed_offset")),
+    "quick table": ("verification = { replicates = 2 }", "verifcation = { replicates = 2 }",
+                    f"[quick] verifcation is unknown (did you mean verification?); allowed: {QUICK_TABLES}"),
+    "quick of quick": ("doe = { center = 3 }", "quick = { doe = { center = 3 } }",
+                       f"[quick] quick is unknown; allowed: {QUICK_TABLES}"),
+    "top-level table": ("[verification]", "[verifcation]",
+                        ("table [verifcation] is unknown (did you mean verification?); "
+                         "allowed: compression, doe, mill, quick, repose, study, tavares, verification, wall, wheat")),
+    "no table": ("doe = { center = 3 }", "doe = 3", "[quick] doe = 3; allowed: a table"),
+}
+
+
+@pytest.mark.parametrize("quick", [False, True])
+@pytest.mark.parametrize("change", UNKNOWN_KEYS)
+def test_an_unknown_key_is_refused_before_the_first_runs(tmp_path, runs, change, quick):
+    runner, calls = runs
+    old, new, message = UNKNOWN_KEYS[change]
+    path, out = study_with(tmp_path, (old, new)), tmp_path / "out"
+    refused(f"{path}: {message}", lambda: run_study_file(path, quick=quick, out=out, n_workers=1, runner=runner,
+                                                           progress=False, log=lambda _: None))
+    assert not list(calls.iterdir()) and not out.exists()
+
+
+def test_an_experiment_table_that_is_no_table_is_refused(tmp_path):
+    path = study_with(tmp_path, ("experiment = { quick = 0.1 }", "experiment = 5"))
+    refused(f"{path}: [compression] experiment = 5; allowed: a table",
+            lambda: check_study_file(path, quick=True, out=tmp_path / "out"))
+
+
+@pytest.mark.parametrize("options, checked", [([], "9 stages"), (["--quick"], "9 stages"),
+                                              (["--only", "lab"], "1 stage")])
+def test_study_check_checks_the_example_and_writes_nothing(tmp_path, capsys, options, checked):
+    before = sorted(LAB.rglob("*"))
+    out = tmp_path / "out"
+    assert main(["study", str(LAB / "study.toml"), "--check", "--out", str(out), *options]) == 0
+    assert capsys.readouterr().out == f"study file OK: {checked} checked\n"
+    assert not out.exists() and sorted(LAB.rglob("*")) == before
+
+
+def test_study_check_refuses_a_bad_study_file(tmp_path, capsys):
+    old, new, message = UNKNOWN_KEYS["study table"]
+    path, out = study_with(tmp_path, (old, new)), tmp_path / "out"
+    assert main(["study", str(path), "--check", "--only", "lab", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == f"graindem study: error: {path}: {message}\n" and captured.out == ""
+    assert not out.exists()

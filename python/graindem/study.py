@@ -14,15 +14,17 @@ Stages, in order (each runnable alone with --only; one whose inputs are unchange
 Each stage writes stages/<name>.json under the output folder with the hash of its inputs (its
 config sections, the hashes of the stages it reads, quick mode, graindem version).
 
-Before the first stage starts, the study refuses whatever a stage of this invocation would refuse
-of the study file (with the [quick] overrides in quick mode): its settings, against their rows of
-graindem.study_settings.SETTINGS, the design's lists, and the config each campaign's runs would
-get, which the experiments check without running.
+Before the first stage starts, the study refuses a table or key of the study file that no stage
+reads (TABLES), and whatever a stage of this invocation would refuse of the file (with the [quick]
+overrides in quick mode): its settings, against their rows of graindem.study_settings.SETTINGS, the
+design's lists, and the config each campaign's runs would get, which the experiments check without
+running.
 """
 from __future__ import annotations
 
 import contextlib
 import copy
+import difflib
 import hashlib
 import json
 import math
@@ -112,8 +114,7 @@ class StudyContext:
     def experiment_config(self, kind: str, wheat_wheat: dict, wheat_wall: dict, breakage: dict | None = None) -> dict:
         """The config of one virtual test: the study's [<kind>] experiment table, its materials,
         the contact parameters and the wheat's breakage, if any."""
-        table = self.section(kind)
-        cfg = copy.deepcopy(table.get("experiment", {}))
+        cfg = copy.deepcopy(self._table(self.section(kind), "experiment", f"[{kind}] experiment"))
         wheat = dict(self.section("wheat"))
         if breakage is not None:
             wheat.update(breakage=True, tavares=breakage)
@@ -508,6 +509,49 @@ def _check_mill_runs(ctx: StudyContext) -> None:
     _check_runs(ctx, "mill", "mill", "roller_mill", cfg)
 
 
+# The keys of the study file's tables besides their rows of SETTINGS: the lists the design reads
+# and the `experiment` table of the runs of each kind (experiment_config), which the experiments check.
+_STRUCTURAL_KEYS = {"doe": tuple(_DESIGN_LISTS), "repose": ("experiment",), "compression": ("experiment",),
+                    "mill": ("experiment",)}
+_EXPERIMENT_TABLES = ("wheat", "wall")   # handed to the experiments whole, which refuse what they do not know
+
+
+def _table_keys() -> dict[str, tuple[str, ...] | None]:
+    """Each table of a study file -> the keys it allows; None where the experiments check them."""
+    keys = {}
+    for setting in SETTINGS.values():
+        keys.setdefault(setting.section, []).append(setting.key)
+    for section, structural in _STRUCTURAL_KEYS.items():
+        keys.setdefault(section, []).extend(structural)
+    return {section: tuple(sorted(k)) for section, k in keys.items()} | dict.fromkeys(_EXPERIMENT_TABLES)
+
+
+# What a study file may hold: name -> a table's allowed keys (a dict: each of them a table with its
+# own). [quick] holds overrides of the other tables, under the same rule as the tables they override.
+TABLES = {**_table_keys(), "quick": _table_keys()}
+
+
+def _refuse_unknown_keys(path, where: str, table: dict, allowed) -> None:
+    """Refuse a key of `table` (the table [where]; the file itself where "") that `allowed` does
+    not name, and so on into its sub-tables: a misspelt key would pass by, its setting read as
+    missing or taking its default."""
+    for key, value in table.items():
+        if key not in allowed:
+            raise _unknown_key(path, where, key, sorted(allowed))
+        if isinstance(allowed, dict):
+            if not isinstance(value, dict):
+                raise ValueError(f"{path}: {f'[{where}] ' if where else ''}{key} = {value!r}; allowed: a table")
+            if allowed[key] is not None:
+                _refuse_unknown_keys(path, f"{where}.{key}" if where else key, value, allowed[key])
+
+
+def _unknown_key(path, where: str, key: str, allowed: list[str]) -> ValueError:
+    name = f"[{where}] {key}" if where else f"table [{key}]"
+    close = difflib.get_close_matches(key, allowed, n=1)
+    hint = f" (did you mean {close[0]}?)" if close else ""
+    return ValueError(f"{path}: {name} is unknown{hint}; allowed: {', '.join(allowed)}")
+
+
 EVERY_STAGE = ("study.seed",)   # every stage's record carries the seed
 
 
@@ -600,18 +644,19 @@ def run_study_file(path, only: str | None = None, quick: bool = False, out=None,
         return _run_stages(ctx, log)
 
 
-def check_study_file(path, only: str | None = None, quick: bool = False, out=None) -> None:
+def check_study_file(path, only: str | None = None, quick: bool = False, out=None) -> tuple[str, ...]:
     """Refuse, running nothing, what run_study_file with these options would refuse of the study
     file in any of its stages: a ValueError naming the file, the [section] key, the value and
-    what is allowed."""
-    _open_study(path, only, quick, out)
+    what is allowed. Returns the stages checked."""
+    return _open_study(path, only, quick, out).plan
 
 
 def _open_study(path, only, quick, out, scheduler=None, n_workers=None, runner=None, progress=True) -> StudyContext:
-    """The study file read, its stored stage records loaded, and what the stages of this
-    invocation would refuse of it refused."""
+    """The study file read, its stored stage records loaded, and what no stage reads of it and
+    what the stages of this invocation would refuse of it refused."""
     path = Path(path)
     config = load_study_file(path)
+    _refuse_unknown_keys(path, "", config, TABLES)   # first: a misspelt key would read as missing below
     if only is not None and only not in STAGE_NAMES:
         raise ValueError(f"--only {only!r}; allowed: {', '.join(STAGE_NAMES)}")
     default_out = SETTINGS["study.out"].read(path, config.get("study", {})) + ("-quick" if quick else "")
@@ -662,10 +707,16 @@ def add_parser(subparsers) -> None:
                                                       "(default: a local cluster on this machine's cores)")
     p.add_argument("--workers", type=int, default=None, help="local cluster worker processes (default: cores)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: [study] out, -quick in quick mode)")
+    p.add_argument("--check", action="store_true",
+                   help="check the study file as the stages of this invocation would, and run nothing")
     p.set_defaults(func=_main)
 
 
 def _main(args) -> int:
+    if args.check:
+        checked = check_study_file(args.study, only=args.only, quick=args.quick, out=args.out)
+        print(f"study file OK: {len(checked)} stage{'s' if len(checked) != 1 else ''} checked")
+        return 0
     t0 = time.perf_counter()
     run_study_file(args.study, only=args.only, quick=args.quick, out=args.out, scheduler=args.scheduler,
                    n_workers=args.workers)
