@@ -202,3 +202,14 @@ def test_study_check_refuses_a_bad_study_file(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.err == f"graindem study: error: {path}: {message}\n" and captured.out == ""
     assert not out.exists()
+
+
+@pytest.mark.parametrize("quick_out, quick, expected", [(None, False, "out/study"), (None, True, "out/study-quick"),
+                                                        ("q-runs", True, "q-runs"), ("q-runs", False, "out/study")])
+def test_quick_mode_writes_where_its_own_study_out_says(tmp_path, quick_out, quick, expected):
+    # [quick] study.out names the quick runs' own folder; without it they go to [study] out + "-quick"
+    from graindem.study import _open_study
+
+    changes = [("[quick]                  #", f'[quick]\nstudy = {{ out = "{quick_out}" }}\n#')] if quick_out else []
+    path = study_with(tmp_path, *changes)
+    assert _open_study(path, None, quick, None).out == tmp_path / expected

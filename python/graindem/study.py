@@ -659,7 +659,10 @@ def _open_study(path, only, quick, out, scheduler=None, n_workers=None, runner=N
     _refuse_unknown_keys(path, "", config, TABLES)   # first: a misspelt key would read as missing below
     if only is not None and only not in STAGE_NAMES:
         raise ValueError(f"--only {only!r}; allowed: {', '.join(STAGE_NAMES)}")
-    default_out = SETTINGS["study.out"].read(path, config.get("study", {})) + ("-quick" if quick else "")
+    quick_out = config.get("quick", {}).get("study", {}).get("out") if quick else None
+    # [study] out with -quick in quick mode, unless [quick] gives the quick runs' own folder
+    default_out = (SETTINGS["study.out"].read(path, config.get("quick", {}).get("study", {})) if quick_out is not None
+                   else SETTINGS["study.out"].read(path, config.get("study", {})) + ("-quick" if quick else ""))
     ctx = StudyContext(path, config, Path(out) if out is not None else path.parent / default_out, quick, scheduler,
                        n_workers, runner, progress, plan=STAGE_NAMES if only is None else (only,))
     _load_records(ctx)
@@ -706,7 +709,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scheduler", default=None, help="dask scheduler address, e.g. tcp://host:8786 "
                                                       "(default: a local cluster on this machine's cores)")
     p.add_argument("--workers", type=int, default=None, help="local cluster worker processes (default: cores)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: [study] out, -quick in quick mode)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: [study] out, -quick in quick mode unless [quick] study.out is set)")
     p.add_argument("--check", action="store_true",
                    help="check the study file as the stages of this invocation would, and run nothing")
     p.set_defaults(func=_main)
