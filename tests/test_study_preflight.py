@@ -83,7 +83,7 @@ def test_a_bad_setting_of_any_stage_is_refused_before_the_first_runs(tmp_path, r
 def test_a_bad_quick_override_is_refused_in_quick_mode(tmp_path, runs):
     runner, calls = runs
     path = study_with(tmp_path, ("verification = { replicates = 2 }", "verification = { replicates = 0 }"))
-    refused("[verification] replicates = 0; allowed: int in [1, 100]",
+    refused("[verification] replicates = 0; allowed: int in [1, 100] (the value of [quick] verification.replicates)",
             lambda: run_study_file(path, quick=True, out=tmp_path / "out", n_workers=1, runner=runner,
                                    progress=False, log=lambda _: None))
     assert not list(calls.iterdir()) and not (tmp_path / "out" / "stages").exists()

@@ -89,7 +89,12 @@ class StudyContext:
             raise RuntimeError(f"stage {self.running.name} reads {name} without declaring it in STAGES, "
                                "so the checks before the study starts would pass it by")
         setting = SETTINGS[name]
-        return setting.read(self.path, self.section(setting.section))
+        try:
+            return setting.read(self.path, self.section(setting.section))
+        except ValueError as exc:
+            if self.quick and setting.key in self.config.get("quick", {}).get(setting.section, {}):
+                raise ValueError(f"{exc} (the value of [quick] {setting.section}.{setting.key})") from None
+            raise
 
     @property
     def seed(self) -> int:
