@@ -73,8 +73,12 @@ class StudyContext:
         """A config table with the [quick] overrides of that table applied in quick mode."""
         base = copy.deepcopy(self._table(self.config, name, name))
         if self.quick:
-            _merge(base, self._table(self._table(self.config, "quick", "quick"), name, f"[quick] {name}"))
+            _merge(base, self._overrides(name))
         return base
+
+    def _overrides(self, name: str) -> dict:
+        """The [quick] overrides of table `name`."""
+        return self._table(self._table(self.config, "quick", "quick"), name, f"[quick] {name}")
 
     def _table(self, parent: dict, name: str, where: str) -> dict:
         table = parent.get(name, {})
@@ -92,7 +96,7 @@ class StudyContext:
         try:
             return setting.read(self.path, self.section(setting.section))
         except ValueError as exc:
-            if self.quick and setting.key in self.config.get("quick", {}).get(setting.section, {}):
+            if self.quick and setting.key in self._overrides(setting.section):
                 raise ValueError(f"{exc} (the value of [quick] {setting.section}.{setting.key})") from None
             raise
 
@@ -664,10 +668,12 @@ def _open_study(path, only, quick, out, scheduler=None, n_workers=None, runner=N
     _refuse_unknown_keys(path, "", config, TABLES)   # first: a misspelt key would read as missing below
     if only is not None and only not in STAGE_NAMES:
         raise ValueError(f"--only {only!r}; allowed: {', '.join(STAGE_NAMES)}")
-    quick_out = config.get("quick", {}).get("study", {}).get("out") if quick else None
     # [study] out with -quick in quick mode, unless [quick] gives the quick runs' own folder
-    default_out = (SETTINGS["study.out"].read(path, config.get("quick", {}).get("study", {})) if quick_out is not None
-                   else SETTINGS["study.out"].read(path, config.get("study", {})) + ("-quick" if quick else ""))
+    quick_study = config.get("quick", {}).get("study", {}) if quick else {}
+    if "out" in quick_study:
+        default_out = SETTINGS["study.out"].read(path, quick_study)
+    else:
+        default_out = SETTINGS["study.out"].read(path, config.get("study", {})) + ("-quick" if quick else "")
     ctx = StudyContext(path, config, Path(out) if out is not None else path.parent / default_out, quick, scheduler,
                        n_workers, runner, progress, plan=STAGE_NAMES if only is None else (only,))
     _load_records(ctx)
