@@ -94,7 +94,7 @@ fn kick_drift_clump<T: Real>(x: &mut [T; 3], v: &mut [T; 3], q: &mut [T; 4], l: 
 pub fn update_sphere_positions(state: &mut ParticleState) {
     let (bp, bq) = (&state.bodies.pos, &state.bodies.orient);
     let s = &mut state.spheres;
-    (&mut s.pos, &s.body, &s.offset).into_par_iter().for_each(|(p, b, o)| {
+    (&mut s.pos[..], &s.body[..], &s.offset[..]).into_par_iter().for_each(|(p, b, o)| {
         let b = *b as usize;
         *p = crate::sphere_view::world_position(bp[b], bq[b], *o);
     });

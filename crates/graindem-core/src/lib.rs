@@ -4,6 +4,7 @@
 //! triangle-mesh walls with prescribed motion, Verlet neighbour lists, deterministic threading.
 pub mod breakage;
 mod capacity;
+pub mod column;
 pub mod contact;
 pub mod error;
 pub mod forces;

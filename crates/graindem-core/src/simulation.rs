@@ -592,6 +592,8 @@ impl Simulation {
     /// [`REORDER_EVERY`]th time with the arrays reordered. Returns whether it was built anew
     /// (the spheres may then be in another order).
     fn rebuild_list(&mut self) -> bool {
+        // A loaded state, or bodies added since the last build, may have arrays of their own.
+        self.particles.pack();
         let s = &self.particles.spheres;
         #[cfg(test)]
         let (whole, keep_order) = (self.whole_lists, self.keep_order);
@@ -899,6 +901,7 @@ impl Simulation {
     /// Rebuild derived caches after loading from a checkpoint.
     pub(crate) fn after_load(&mut self) {
         self.particles.centre_lone_spheres();
+        self.particles.pack();
         self.pair_table.clear();
         self.prepare_pair_table();
         self.contact_scratch = ContactScratch::default();
@@ -965,6 +968,30 @@ mod tests {
         let loaded = crate::io::checkpoint::load(&path).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
         assert_eq!(loaded.particles.spheres.offset, vec![ZERO; 2]);
+    }
+
+    #[test]
+    fn the_states_arrays_lie_in_one_region_once_stepped_added_to_or_loaded() {
+        let (mut sim, grain, props) = wheat_and_steel();
+        let add = |sim: &mut Simulation, k: usize| {
+            sim.add_clump(&grain, &props, [0.01 * k as f64, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0], 0, ZERO, ZERO).unwrap();
+        };
+        (0..20).for_each(|k| add(&mut sim, k));
+        assert!(!sim.particles.is_packed());
+        sim.run(2, |_, _| true).unwrap();
+        assert!(sim.particles.is_packed());
+        (20..40).for_each(|k| add(&mut sim, k)); // past the room of an eighth: the arrays leave
+        assert!(!sim.particles.is_packed());
+        sim.run(2, |_, _| true).unwrap();
+        assert!(sim.particles.is_packed());
+        let dir = std::env::temp_dir().join(format!("graindem-packed-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("packed.ckpt");
+        crate::io::checkpoint::save(&sim, &path).unwrap();
+        let mut loaded = crate::io::checkpoint::load(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(loaded.particles.is_packed());
+        assert_eq!(loaded.particles.bodies.pos, sim.particles.bodies.pos);
     }
 
     /// Three-sphere grains and single spheres (body k a grain where `is_grain(k)`) falling into a

@@ -4,45 +4,46 @@
 //! inertia tensor is diagonal there), so rotation needs only the three principal moments.
 use serde::{Deserialize, Serialize};
 
+use crate::column::{Column, EachColumn, Measure, Packer, SharedRegion};
 use crate::math::*;
 
 #[derive(Clone, Default, Serialize, Deserialize)]
 pub struct Bodies {
     /// Stable handle: never reused, survives reordering.
-    pub id: Vec<u64>,
-    pub pos: Vec<Vec3>,
-    pub vel: Vec<Vec3>,
-    pub orient: Vec<Quat>,
+    pub id: Column<u64>,
+    pub pos: Column<Vec3>,
+    pub vel: Column<Vec3>,
+    pub orient: Column<Quat>,
     /// Angular momentum in the world frame; ω is derived from it.
-    pub ang_mom: Vec<Vec3>,
-    pub omega: Vec<Vec3>,
-    pub mass: Vec<f64>,
+    pub ang_mom: Column<Vec3>,
+    pub omega: Column<Vec3>,
+    pub mass: Column<f64>,
     /// Principal moments of inertia (kg m²).
-    pub inertia: Vec<Vec3>,
-    pub material: Vec<u32>,
-    pub force: Vec<Vec3>,
-    pub torque: Vec<Vec3>,
+    pub inertia: Column<Vec3>,
+    pub material: Column<u32>,
+    pub force: Column<Vec3>,
+    pub torque: Column<Vec3>,
     /// First sphere and number of spheres of the body in [`Spheres`].
-    pub first: Vec<u32>,
-    pub count: Vec<u32>,
+    pub first: Column<u32>,
+    pub count: Column<u32>,
     /// Volume-equivalent diameter (m).
-    pub diameter: Vec<f64>,
+    pub diameter: Column<f64>,
     /// Tavares state: current fracture energy (J/kg, infinite when unbreakable) and damage.
-    pub fracture_energy: Vec<f64>,
-    pub damage: Vec<f64>,
+    pub fracture_energy: Column<f64>,
+    pub damage: Column<f64>,
     /// Peak specific energy (J/kg) of the stressing event in progress.
-    pub event_peak: Vec<f64>,
+    pub event_peak: Column<f64>,
 }
 
 #[derive(Clone, Default, Serialize, Deserialize)]
 pub struct Spheres {
-    pub body: Vec<u32>,
+    pub body: Column<u32>,
     /// Centre in the body's principal frame, relative to its centre of mass: zero for a body of
     /// one sphere (the refresh moves such a sphere to its body's centre without reading it).
-    pub offset: Vec<Vec3>,
-    pub radius: Vec<f64>,
+    pub offset: Column<Vec3>,
+    pub radius: Column<f64>,
     /// Centre in the world frame (updated after every drift).
-    pub pos: Vec<Vec3>,
+    pub pos: Column<Vec3>,
 }
 
 /// Everything needed to create one body.
@@ -150,6 +151,9 @@ impl ParticleState {
     /// any array (a copy of each in turn, then of the whole state before that, set the peak
     /// memory of a bed, measured), and leaves no freed blocks behind.
     pub fn reorder(&mut self, order: &[usize]) -> Vec<u32> {
+        macro_rules! for_each {
+            ($moves:ident; $($c:ident),*) => { $($moves.apply($c);)* };
+        }
         let Bodies { id, pos, vel, orient, ang_mom, omega, mass, inertia, material, force, torque, first, count, diameter, fracture_energy, damage, event_peak } =
             &mut self.bodies;
         let Spheres { body, offset, radius, pos: sphere_pos } = &mut self.spheres;
@@ -166,35 +170,55 @@ impl ParticleState {
                 new_body.push(new_b as u32);
             }
         }
-        (*body, *first) = (new_body, new_first);
+        // Written over in place: the arrays keep their slots (see [`ParticleState::pack`]).
+        body.clear();
+        body.extend_from_slice(&new_body);
+        first.clear();
+        first.extend_from_slice(&new_first);
         let mut moves = Moves::new(&sphere_map);
-        moves.apply(offset);
-        moves.apply(radius);
-        moves.apply(sphere_pos);
+        for_each!(moves; offset, radius, sphere_pos);
         let mut moves = Moves::new(&body_map);
-        moves.apply(id);
-        moves.apply(pos);
-        moves.apply(vel);
-        moves.apply(orient);
-        moves.apply(ang_mom);
-        moves.apply(omega);
-        moves.apply(mass);
-        moves.apply(inertia);
-        moves.apply(material);
-        moves.apply(force);
-        moves.apply(torque);
-        moves.apply(count);
-        moves.apply(diameter);
-        moves.apply(fracture_energy);
-        moves.apply(damage);
-        moves.apply(event_peak);
+        for_each!(moves; id, pos, vel, orient, ang_mom, omega, mass, inertia, material, force, torque, count, diameter, fracture_energy, damage, event_peak);
         sphere_map
+    }
+
+    /// Lays the state's arrays out one after another in one region of memory, unless they are
+    /// already (see [`crate::column`]), with room for an eighth more bodies and spheres. Each
+    /// array's old block is freed as soon as it is copied, so the peak is one array's size more.
+    pub fn pack(&mut self) {
+        if self.bodies.is_empty() || self.is_packed() {
+            return;
+        }
+        let mut measure = Measure::default();
+        self.each_column(&mut measure);
+        self.each_column(&mut Packer::new(measure.bytes()));
+    }
+
+    /// Whether every array lies in one region (what [`ParticleState::pack`] leaves).
+    pub(crate) fn is_packed(&mut self) -> bool {
+        let mut shared = SharedRegion::default();
+        self.each_column(&mut shared);
+        shared.all()
+    }
+
+    /// `f` on each array, in one order, with its slot's room: an eighth more than its length.
+    fn each_column(&mut self, f: &mut impl EachColumn) {
+        let Bodies { id, pos, vel, orient, ang_mom, omega, mass, inertia, material, force, torque, first, count, diameter, fracture_energy, damage, event_peak } =
+            &mut self.bodies;
+        let Spheres { body, offset, radius, pos: sphere_pos } = &mut self.spheres;
+        let room = |n: usize| n + n / 8;
+        let (nb, ns) = (room(id.len()), room(body.len()));
+        macro_rules! each {
+            ($cap:expr; $($c:ident),*) => { $(f.column($c, $cap);)* };
+        }
+        each!(nb; id, pos, vel, orient, ang_mom, omega, mass, inertia, material, force, torque, first, count, diameter, fracture_energy, damage, event_peak);
+        each!(ns; body, offset, radius, sphere_pos);
     }
 }
 
 /// Moves the elements of `v` to their new places in place: element k to `map[k]`, or, where
 /// `map[k]` is u32::MAX, dropped (the kept elements' new places are 0, 1, … in some order).
-pub(crate) fn move_in_place<T>(v: &mut Vec<T>, map: &[u32]) {
+pub(crate) fn move_in_place<A: Truncate>(v: &mut A, map: &[u32]) {
     Moves::new(map).apply(v);
 }
 
@@ -225,7 +249,10 @@ impl Moves {
 
     /// Follows each cycle of the permutation from its first element: swapping it with the
     /// place it goes to brings the element that belongs at the first element's place next.
-    fn apply<T>(&mut self, v: &mut Vec<T>) {
+    fn apply<A: Truncate>(&mut self, v: &mut A) {
+        let kept = self.kept;
+        let v_all = v;
+        let v = v_all.elements();
         assert_eq!(v.len(), self.to.len(), "an array of the state has the wrong length");
         self.done.fill(false);
         for start in 0..v.len() {
@@ -240,13 +267,83 @@ impl Moves {
             }
             self.done[start] = true;
         }
-        v.truncate(self.kept);
+        v_all.cut(kept);
+    }
+}
+
+/// An array whose elements [`Moves`] permutes and whose tail it cuts.
+pub(crate) trait Truncate {
+    type Item;
+    fn elements(&mut self) -> &mut [Self::Item];
+    fn cut(&mut self, len: usize);
+}
+
+impl<T> Truncate for Vec<T> {
+    type Item = T;
+    fn elements(&mut self) -> &mut [T] {
+        self
+    }
+    fn cut(&mut self, len: usize) {
+        self.truncate(len)
+    }
+}
+
+impl<T: Copy> Truncate for Column<T> {
+    type Item = T;
+    fn elements(&mut self) -> &mut [T] {
+        self
+    }
+    fn cut(&mut self, len: usize) {
+        self.truncate(len)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn clump(x: f64, spheres: usize) -> BodySpec {
+        let spheres = (0..spheres).map(|k| ([0.001 * k as f64, 0.0, 0.0], 0.001)).collect();
+        BodySpec { pos: [x, 0.0, 0.0], vel: ZERO, omega: [0.0, 0.0, x], orient: [1.0, 0.0, 0.0, 0.0], mass: 1.0, inertia: [1.0, 2.0, 3.0], material: 0, diameter: 0.002, fracture_energy: f64::INFINITY, spheres }
+    }
+
+    #[test]
+    fn a_packed_state_keeps_its_values_and_its_region_through_growth_and_reorders() {
+        let mut s = ParticleState::default();
+        for k in 0..40 {
+            s.push(clump(k as f64, 1 + k % 3));
+        }
+        let before = (s.bodies.pos.to_vec(), s.bodies.ang_mom.to_vec(), s.spheres.pos.to_vec(), s.spheres.body.to_vec());
+        assert!(!s.is_packed());
+        s.pack();
+        assert!(s.is_packed());
+        assert_eq!((s.bodies.pos.to_vec(), s.bodies.ang_mom.to_vec(), s.spheres.pos.to_vec(), s.spheres.body.to_vec()), before);
+        // the room of an eighth: five more bodies of one sphere fit in their slots
+        for k in 40..45 {
+            s.push(clump(k as f64, 1));
+        }
+        assert!(s.is_packed());
+        // a reorder rewrites the sphere → body map and the first spheres in place
+        let order: Vec<usize> = (0..45).rev().collect();
+        s.reorder(&order);
+        assert!(s.is_packed());
+        assert_eq!(s.bodies.pos[0], [44.0, 0.0, 0.0]);
+        for i in 0..45 {
+            let f = s.bodies.first[i] as usize;
+            assert!(s.spheres.body[f..f + s.bodies.count[i] as usize].iter().all(|&b| b == i as u32));
+        }
+        assert_eq!(s.spheres.pos[s.bodies.first[0] as usize], [44.0, 0.0, 0.0]);
+        // past the room the arrays leave, and the next pack brings them together again
+        for k in 45..60 {
+            s.push(clump(k as f64, 2));
+        }
+        assert!(!s.is_packed());
+        s.pack();
+        assert!(s.is_packed());
+        assert_eq!(s.bodies.len(), 60);
+        assert_eq!(s.spheres.pos[s.bodies.first[0] as usize], [44.0, 0.0, 0.0]);
+        assert_eq!(s.spheres.pos[s.bodies.first[59] as usize], [59.0, 0.0, 0.0]);
+    }
 
     #[test]
     fn moves_in_place_follow_the_map_and_drop_the_unmapped() {

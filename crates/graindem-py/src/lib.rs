@@ -396,7 +396,7 @@ impl PySimulation {
     }
 
     fn ids(&self) -> Vec<u64> {
-        self.sim.particles.bodies.id.clone()
+        self.sim.particles.bodies.id.to_vec()
     }
     fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         rows_bytes(py, &self.sim.particles.bodies.pos)
