@@ -91,8 +91,9 @@ impl<T: Copy> Column<T> {
         self.cap
     }
 
-    /// Whether the elements sit in a region's slot (for the tests of the layout).
-    pub fn in_region(&self) -> bool {
+    /// Whether the elements sit in a region's slot.
+    #[cfg(test)]
+    fn in_region(&self) -> bool {
         self.region.is_some()
     }
 
