@@ -83,14 +83,6 @@ unsafe impl<T: Copy + Send> Send for Column<T> {}
 unsafe impl<T: Copy + Sync> Sync for Column<T> {}
 
 impl<T: Copy> Column<T> {
-    pub fn new() -> Self {
-        Vec::new().into()
-    }
-
-    pub fn capacity(&self) -> usize {
-        self.cap
-    }
-
     /// Whether the elements sit in a region's slot.
     #[cfg(test)]
     fn in_region(&self) -> bool {
@@ -109,8 +101,7 @@ impl<T: Copy> Column<T> {
         let v = if self.region.is_some() {
             let mut v = Vec::with_capacity((self.len + additional).max(2 * self.len));
             v.extend_from_slice(self);
-            let region = self.region.take().expect("checked above");
-            region.release(self.ptr.as_ptr() as *const u8, self.cap * size_of::<T>());
+            self.let_go();
             v
         } else {
             let mut v = ManuallyDrop::new(unsafe { Vec::from_raw_parts(self.ptr.as_ptr(), self.len, self.cap) });
@@ -132,14 +123,6 @@ impl<T: Copy> Column<T> {
         self.len += xs.len();
     }
 
-    pub fn resize(&mut self, len: usize, x: T) {
-        self.reserve(len.saturating_sub(self.len));
-        while self.len < len {
-            self.push(x);
-        }
-        self.truncate(len);
-    }
-
     pub fn truncate(&mut self, len: usize) {
         self.len = self.len.min(len);
     }
@@ -155,17 +138,22 @@ impl<T: Copy> Column<T> {
         self.cap = v.capacity();
     }
 
-    /// Frees a block of its own (a slot is freed with its region).
-    fn free_own(&mut self) {
-        if self.region.is_none() {
-            drop(unsafe { Vec::from_raw_parts(self.ptr.as_ptr(), 0, self.cap) });
+    /// Lets go of where the elements are, once copied elsewhere: frees a block of their own,
+    /// or gives a slot's pages back and leaves its region.
+    fn let_go(&mut self) {
+        match self.region.take() {
+            Some(region) => region.release(self.ptr.as_ptr() as *const u8, self.cap * size_of::<T>()),
+            None => drop(unsafe { Vec::from_raw_parts(self.ptr.as_ptr(), 0, self.cap) }),
         }
     }
 }
 
 impl<T: Copy> Drop for Column<T> {
+    /// A block of its own is freed; a slot goes with its region, once its last column has.
     fn drop(&mut self) {
-        self.free_own();
+        if self.region.is_none() {
+            self.let_go();
+        }
     }
 }
 
@@ -209,7 +197,7 @@ impl Measure {
 
 impl EachColumn for Measure {
     fn column<T: Copy>(&mut self, c: &mut Column<T>, cap: usize) {
-        self.0 += slot_bytes::<T>(cap.max(c.len));
+        self.0 += slot(c, cap).1;
     }
 }
 
@@ -229,20 +217,22 @@ impl Packer {
 
 impl EachColumn for Packer {
     fn column<T: Copy>(&mut self, c: &mut Column<T>, cap: usize) {
-        let cap = cap.max(c.len);
-        let bytes = slot_bytes::<T>(cap);
+        let (cap, bytes) = slot(c, cap);
         assert!(self.next + bytes <= self.region.layout.size(), "a column placed was not measured");
         let slot = unsafe { self.region.ptr.as_ptr().add(self.next) } as *mut T;
         unsafe { std::ptr::copy_nonoverlapping(c.ptr.as_ptr(), slot, c.len) };
         self.next += bytes;
-        c.free_own();
-        if let Some(old) = c.region.take() {
-            old.release(c.ptr.as_ptr() as *const u8, c.cap * size_of::<T>());
-        }
+        c.let_go();
         c.ptr = NonNull::new(slot).expect("a slot's pointer is never null");
         c.cap = cap;
         c.region = Some(Arc::clone(&self.region));
     }
+}
+
+/// The room of `c`'s slot (`cap`, or its length if more) and the slot's bytes.
+fn slot<T: Copy>(c: &Column<T>, cap: usize) -> (usize, usize) {
+    let cap = cap.max(c.len);
+    (cap, slot_bytes::<T>(cap))
 }
 
 fn slot_bytes<T>(cap: usize) -> usize {
@@ -274,7 +264,7 @@ impl<T: Copy> From<Vec<T>> for Column<T> {
 
 impl<T: Copy> Default for Column<T> {
     fn default() -> Self {
-        Column::new()
+        Vec::new().into()
     }
 }
 
@@ -285,35 +275,11 @@ impl<T: Copy> Clone for Column<T> {
     }
 }
 
-impl<T: Copy> FromIterator<T> for Column<T> {
-    fn from_iter<I: IntoIterator<Item = T>>(iter: I) -> Self {
-        iter.into_iter().collect::<Vec<T>>().into()
-    }
-}
-
-impl<T: Copy> Extend<T> for Column<T> {
-    fn extend<I: IntoIterator<Item = T>>(&mut self, iter: I) {
-        let iter = iter.into_iter();
-        self.reserve(iter.size_hint().0);
-        for x in iter {
-            self.push(x);
-        }
-    }
-}
-
 impl<'a, T: Copy> IntoIterator for &'a Column<T> {
     type Item = &'a T;
     type IntoIter = std::slice::Iter<'a, T>;
     fn into_iter(self) -> Self::IntoIter {
         self.iter()
-    }
-}
-
-impl<'a, T: Copy> IntoIterator for &'a mut Column<T> {
-    type Item = &'a mut T;
-    type IntoIter = std::slice::IterMut<'a, T>;
-    fn into_iter(self) -> Self::IntoIter {
-        self.iter_mut()
     }
 }
 
@@ -352,6 +318,10 @@ impl<'de, T: Copy + Deserialize<'de>> Deserialize<'de> for Column<T> {
 mod tests {
     use super::*;
 
+    fn column(values: std::ops::Range<u64>) -> Column<u64> {
+        values.collect::<Vec<_>>().into()
+    }
+
     fn visit(cols: &mut [&mut Column<u64>], room: usize, f: &mut impl EachColumn) {
         for c in cols.iter_mut() {
             let cap = c.len() + room;
@@ -373,7 +343,7 @@ mod tests {
 
     #[test]
     fn placed_columns_keep_their_elements_side_by_side() {
-        let (mut a, mut b): (Column<u64>, Column<u64>) = ((0..1000).collect(), (5000..5003).collect());
+        let (mut a, mut b) = (column(0..1000), column(5000..5003));
         packed(&mut [&mut a, &mut b], 0);
         assert!(a.in_region() && b.in_region());
         assert_eq!(a.to_vec(), (0..1000).collect::<Vec<_>>());
@@ -386,7 +356,7 @@ mod tests {
 
     #[test]
     fn a_column_grows_in_its_slot_then_leaves_the_region_and_the_others_stay() {
-        let (mut a, mut b): (Column<u64>, Column<u64>) = ((0..10).collect(), (20..30).collect());
+        let (mut a, mut b) = (column(0..10), column(20..30));
         packed(&mut [&mut a, &mut b], 2);
         let slot = a.as_ptr();
         a.push(10);
@@ -395,11 +365,11 @@ mod tests {
         a.push(12);
         assert!(!a.in_region(), "past its slot a column is a block of its own");
         assert_eq!(a.to_vec(), (0..13).collect::<Vec<_>>());
-        assert!(a.capacity() >= 20);
+        assert!(a.cap >= 20);
         assert!(b.in_region());
         assert_eq!(b.to_vec(), (20..30).collect::<Vec<_>>());
         b.truncate(3);
-        b.resize(5, 7);
+        b.extend_from_slice(&[7, 7]);
         assert_eq!(b.to_vec(), [20, 21, 22, 7, 7]);
         drop(b); // the region goes with its last column
         a.clear();
@@ -408,7 +378,7 @@ mod tests {
 
     #[test]
     fn a_column_placed_again_leaves_its_old_region() {
-        let (mut a, mut b): (Column<u64>, Column<u64>) = ((0..100_000).collect(), (0..3).collect());
+        let (mut a, mut b) = (column(0..100_000), column(0..3));
         packed(&mut [&mut a, &mut b], 0);
         b.push(3); // b leaves; a alone holds the first region
         assert!(!share(&mut [&mut a, &mut b]));

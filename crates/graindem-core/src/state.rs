@@ -218,7 +218,7 @@ impl ParticleState {
 
 /// Moves the elements of `v` to their new places in place: element k to `map[k]`, or, where
 /// `map[k]` is u32::MAX, dropped (the kept elements' new places are 0, 1, … in some order).
-pub(crate) fn move_in_place<A: Truncate>(v: &mut A, map: &[u32]) {
+pub(crate) fn move_in_place<T, A: Truncate<T>>(v: &mut A, map: &[u32]) {
     Moves::new(map).apply(v);
 }
 
@@ -249,10 +249,7 @@ impl Moves {
 
     /// Follows each cycle of the permutation from its first element: swapping it with the
     /// place it goes to brings the element that belongs at the first element's place next.
-    fn apply<A: Truncate>(&mut self, v: &mut A) {
-        let kept = self.kept;
-        let v_all = v;
-        let v = v_all.elements();
+    fn apply<T, A: Truncate<T>>(&mut self, v: &mut A) {
         assert_eq!(v.len(), self.to.len(), "an array of the state has the wrong length");
         self.done.fill(false);
         for start in 0..v.len() {
@@ -267,32 +264,23 @@ impl Moves {
             }
             self.done[start] = true;
         }
-        v_all.cut(kept);
+        v.cut(self.kept);
     }
 }
 
-/// An array whose elements [`Moves`] permutes and whose tail it cuts.
-pub(crate) trait Truncate {
-    type Item;
-    fn elements(&mut self) -> &mut [Self::Item];
+/// An array whose elements [`Moves`] permutes and whose tail it cuts: a `Vec`, or a column of
+/// the state.
+pub(crate) trait Truncate<T>: std::ops::DerefMut<Target = [T]> {
     fn cut(&mut self, len: usize);
 }
 
-impl<T> Truncate for Vec<T> {
-    type Item = T;
-    fn elements(&mut self) -> &mut [T] {
-        self
-    }
+impl<T> Truncate<T> for Vec<T> {
     fn cut(&mut self, len: usize) {
         self.truncate(len)
     }
 }
 
-impl<T: Copy> Truncate for Column<T> {
-    type Item = T;
-    fn elements(&mut self) -> &mut [T] {
-        self
-    }
+impl<T: Copy> Truncate<T> for Column<T> {
     fn cut(&mut self, len: usize) {
         self.truncate(len)
     }
